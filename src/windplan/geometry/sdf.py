@@ -24,6 +24,8 @@ def _distance_to_false(mask: np.ndarray, dx: float, method: Method) -> np.ndarra
     if method == "edt":
         import edt
 
+        if not mask.flags.writeable:  # edt's Cython signature refuses read-only buffers
+            mask = mask.copy()
         return edt.edt(
             mask, anisotropy=(dx, dx, dx), black_border=False, parallel=os.cpu_count() or 1
         ).astype(np.float32, copy=False)

@@ -1,0 +1,121 @@
+"""Benchmark: windplan's exact planner against scikit-image ``MCP_Geometric``, side by side.
+
+Field as in ``docs/PLANNER_NOTES.md``: smooth noise rescaled to 1-4 x w0 (w0 = 1) plus random
+box obstacles over about 14 % of the cells, 26-connected, corner to corner near the floor.
+Obstacles are ``+inf`` (impassable, what :func:`windplan.challenge.flight_challenge` gives
+buildings); ``--obstacle-cost 1e6`` reproduces the notes' finite obstacles instead.
+
+Run::
+
+    python bench/planner.py                 # 64x64x20, 128x128x40, 256x256x80
+    python bench/planner.py --sizes 256 --repeat 3
+    python bench/planner.py --first-call     # also time a fresh process's first call (numba cache)
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import subprocess
+import sys
+import time
+
+import numpy as np
+from scipy import ndimage
+
+SHAPES = {64: (64, 64, 20), 128: (128, 128, 40), 256: (256, 256, 80)}
+
+
+def bench_field(shape: tuple[int, int, int], seed: int = 0, obstacle_cost: float = np.inf) -> np.ndarray:
+    """Smooth noise in [1, 4] plus axis-aligned box obstacles on about 14 % of the cells."""
+    rng = np.random.default_rng(seed)
+    noise = ndimage.gaussian_filter(rng.standard_normal(shape), sigma=max(1.0, shape[0] / 32))
+    noise = (noise - noise.min()) / (noise.max() - noise.min())
+    cost = 1.0 + 3.0 * noise
+    solid = np.zeros(shape, bool)
+    n_cells = solid.size
+    while solid.mean() < 0.14:
+        size = rng.integers(2, max(3, shape[0] // 10), size=2)
+        x0 = rng.integers(0, shape[0] - size[0])
+        y0 = rng.integers(0, shape[1] - size[1])
+        top = rng.integers(shape[2] // 4, shape[2] + 1)
+        solid[x0 : x0 + size[0], y0 : y0 + size[1], :top] = True
+    # keep the two corners free
+    for i, j in ((1, 1), (shape[0] - 2, shape[1] - 2)):
+        solid[max(0, i - 2) : i + 3, max(0, j - 2) : j + 3, :3] = False
+    cost[solid] = obstacle_cost
+    assert solid.sum() / n_cells > 0.13
+    return cost
+
+
+def endpoints(shape: tuple[int, int, int]) -> tuple[tuple[int, int, int], tuple[int, int, int]]:
+    return (1, 1, 1), (shape[0] - 2, shape[1] - 2, 1)
+
+
+def run_windplan(cost: np.ndarray, s: tuple[int, int, int], g: tuple[int, int, int], method: str = "auto"):
+    from windplan.planning import find_path
+
+    t0 = time.process_time()
+    res = find_path(cost, np.add(s, 0.5), np.add(g, 0.5), dx=1.0, method=method)  # type: ignore[arg-type]
+    return time.process_time() - t0, res
+
+
+def run_skimage(cost: np.ndarray, s: tuple[int, int, int], g: tuple[int, int, int]):
+    from skimage.graph import MCP_Geometric
+
+    t0 = time.process_time()
+    mcp = MCP_Geometric(cost)
+    cum, _ = mcp.find_costs(starts=[s], ends=[g])
+    path = mcp.traceback(g)
+    return time.process_time() - t0, float(cum[g]), path
+
+
+def first_call(size: int, obstacle_cost: float) -> None:
+    """Time the first call in a fresh interpreter (numba loads its cache; no compile if warm)."""
+    code = (
+        "import time, numpy as np, sys; sys.path.insert(0, 'bench'); t0 = time.perf_counter();"
+        "import planner as b; from windplan.planning import find_path; t1 = time.perf_counter();"
+        f"c = b.bench_field(b.SHAPES[{size}], obstacle_cost={obstacle_cost!r}); s, g = b.endpoints(c.shape);"
+        "t2 = time.perf_counter(); find_path(c, np.add(s, .5), np.add(g, .5), dx=1.0); t3 = time.perf_counter();"
+        "print(f'import {t1-t0:.2f} s, first find_path {t3-t2:.2f} s')"
+    )
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    out = subprocess.run([sys.executable, "-c", code], cwd=root, capture_output=True, text=True, check=True)
+    print(f"fresh process, {SHAPES[size]}: {out.stdout.strip()}")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--sizes", type=int, nargs="+", default=[64, 128, 256], choices=sorted(SHAPES))
+    ap.add_argument("--repeat", type=int, default=1, help="best of this many runs per method")
+    ap.add_argument("--obstacle-cost", type=float, default=np.inf)
+    ap.add_argument("--method", default="auto", choices=["auto", "bucket", "astar"])
+    ap.add_argument("--first-call", action="store_true")
+    args = ap.parse_args()
+
+    # warm the numba functions (compile or load the cache) outside the timings
+    warm = bench_field((16, 16, 8))
+    run_windplan(warm, (1, 1, 1), (14, 14, 1), args.method)
+    print(f"{'grid':>12} {'windplan [s]':>13} {'skimage [s]':>12} {'speed-up':>9} {'settled':>8}  method  optimum")
+    for size in args.sizes:
+        shape = SHAPES[size]
+        cost = bench_field(shape, obstacle_cost=args.obstacle_cost)
+        s, g = endpoints(shape)
+        ours = [run_windplan(cost, s, g, args.method) for _ in range(args.repeat)]
+        theirs = [run_skimage(cost, s, g) for _ in range(args.repeat)]
+        t_ours, res = min(ours, key=lambda r: r[0])
+        t_sk, sk_cost, _ = min(theirs, key=lambda r: r[0])
+        rel = abs(res.cost - sk_cost) / sk_cost
+        assert rel < 1e-9, f"optimum differs: windplan {res.cost!r}, skimage {sk_cost!r} (rel {rel:.2e})"
+        frac = res.settled / cost.size
+        print(
+            f"{'x'.join(map(str, shape)):>12} {t_ours:13.3f} {t_sk:12.3f} {t_sk / t_ours:8.1f}x "
+            f"{frac:7.0%}  {res.method:6}  {res.cost:.10g} (rel diff {rel:.1e})"
+        )
+    if args.first_call:
+        for size in args.sizes:
+            first_call(size, args.obstacle_cost)
+
+
+if __name__ == "__main__":
+    main()

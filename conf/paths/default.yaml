@@ -1,0 +1,6 @@
+# Where things live. WINDPLAN_ROOT is set by the root scripts to the repository root.
+root_dir: ${oc.env:WINDPLAN_ROOT,.}
+data_dir: ${paths.root_dir}/data
+log_dir: ${paths.root_dir}/outputs
+# The run's own directory (Hydra's); tests override it with a temporary path.
+output_dir: ${hydra:runtime.output_dir}

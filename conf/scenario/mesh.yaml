@@ -1,0 +1,14 @@
+# Any closed mesh (STL / OBJ / PLY), e.g. a wind-tunnel model or a CAD city:
+#   python scene.py scenario=mesh scenario.file=/path/to/model.stl scenario.dx=0.05
+kind: mesh
+name: mesh
+file: ???
+dx: ???
+scale: 1.0            # applied to the mesh coordinates first (0.001 for millimetres)
+padding: 0.0          # [m] added around the mesh bounds on the sides and the top
+repair: true          # try to close a mesh that is not watertight (with a warning)
+wind_from_deg: 270
+speed: 5.0
+corridor: null
+start: null
+goal: null

@@ -1,0 +1,15 @@
+# The paper's scenario 1: a tiered 2.2 m tower upstream of a 1.5 m block of stacked boxes.
+# Dimensions and the reasons for them: windplan.geometry.windtunnel.
+kind: windtunnel
+name: scenario1
+dx: 0.05              # [m]: 100 x 60 x 60 cells over the 5 m x 3 m x 3 m domain
+wind_from_deg: 270    # the fan array blows along +x
+speed: 5.0            # [m/s], the paper's test speed
+# Allowed flight box [m]: 0.5 m clear of the side walls and the fans, 0.3 m above the floor,
+# 0.4 m below the ceiling, and ending 0.85 m behind the lower block.
+corridor:
+  lo: [0.5, 0.5, 0.3]
+  hi: [3.5, 2.5, 2.6]
+# A straight line between these crosses both obstacles.
+start: [0.7, 2.0, 0.8]
+goal: [3.3, 1.0, 0.8]

@@ -1,0 +1,14 @@
+# The paper's scenario 2: a staggered grid of identical circular cylinders (0.3 m x 1.5 m).
+# Dimensions and the reasons for them: windplan.geometry.windtunnel.
+kind: windtunnel
+name: scenario2
+dx: 0.05
+wind_from_deg: 270
+speed: 5.0
+# Along the outermost edge of the cylinders: the box holds the outer half of the y = 2.1 m
+# row and the whole y = 2.4 m row, below the cylinder tops, so a path must thread their wakes.
+corridor:
+  lo: [0.5, 2.0, 0.3]
+  hi: [3.5, 2.8, 1.2]
+start: [0.6, 2.4, 0.8]
+goal: [3.4, 2.4, 0.8]

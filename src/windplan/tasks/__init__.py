@@ -1,0 +1,1 @@
+"""Task layer: the only code that knows about Hydra. Each task exposes ``run(cfg)``."""
