@@ -1,0 +1,226 @@
+"""HDF5 shard schema of the CFD dataset, written down once (mirrored in ``data/README.md``).
+
+A shard is one HDF5 file holding a few samples, one group each::
+
+    /                          attrs: schema, schema_version, windplan_version, created_utc
+    /samples/<sample_id>/      attrs: the sample's metadata (SAMPLE_ATTRS)
+        sdf        float32 (nx, ny, nz)  signed distance [m], ground excluded
+        occupancy  uint8   (nx, ny, nz)  1 inside buildings
+        u, v, w    float32 or float16 (nx, ny, nz)  time-averaged velocity [m/s], world frame
+        k          float32 or float16 (nx, ny, nz)  turbulent kinetic energy [m^2/s^2]
+
+Axis order and units follow :mod:`windplan.conventions`. Every dataset is stored as a
+single chunk (one sample per chunk) with gzip compression, so reading one sample reads
+one chunk per array. Solid cells hold 0 in u, v, w and k.
+
+float16 flow fields halve the size; their rounding error is a relative 2^-11 (≈ 4.9e-4)
+of each value, far below the surrogate's error, and values above 65,504 are refused.
+
+Writes are atomic: a shard is written to a temporary file in the same directory and
+renamed into place only when complete, so a killed run or a full disk never leaves a
+half-written shard under the final name.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+import time
+from collections.abc import Iterator, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from windplan import __version__
+from windplan.conventions import FIELD_CHANNELS
+
+SCHEMA = "windplan.cfd-shard"
+SCHEMA_VERSION = 1
+SHARD_SUFFIX = ".h5"
+ARRAYS: tuple[str, ...] = ("sdf", "occupancy", *FIELD_CHANNELS)
+
+#: Metadata every sample carries, with its meaning and unit.
+SAMPLE_ATTRS: dict[str, str] = {
+    "speed": "incident free-stream speed at the reference height [m/s]",
+    "wind_from_deg": "meteorological wind direction [deg]",
+    "dx": "grid spacing [m]",
+    "grid": "grid shape (nx, ny, nz)",
+    "origin": "world coordinates of the grid's lower corner [m]",
+    "geometry_source": "JSON provenance of the geometry (kind, file, parameters)",
+    "geometry_id": "identifier of the geometry; dataset splits group by it",
+    "engine": "CFD engine (lbmpy or xlb)",
+    "engine_version": "version of the engine package",
+    "schedule": "JSON of the step schedule (steps, averaging start and interval)",
+    "seed": "random seed of the sample",
+    "wall_time_s": "wall-clock time of the simulation [s]",
+    "verdict": "stability verdict; only 'stable' samples are ever written",
+    "schema_version": "version of this schema",
+}
+
+
+class ShardError(ValueError):
+    """A shard or sample that does not follow the schema (named in the message)."""
+
+
+@dataclass
+class Sample:
+    """One CFD sample: geometry inputs, time-averaged flow and metadata.
+
+    ``fields`` is ``(4, nx, ny, nz)`` in the order of :data:`FIELD_CHANNELS` (u, v, w [m/s],
+    k [m^2/s^2]); ``sdf`` [m] and ``occupancy`` are ``(nx, ny, nz)``.
+    """
+
+    sample_id: str
+    sdf: np.ndarray
+    occupancy: np.ndarray
+    fields: np.ndarray
+    attrs: dict[str, Any] = field(default_factory=dict)
+
+    def validate(self, where: str = "") -> None:
+        """Raise :class:`ShardError` naming the problem if the sample breaks the schema."""
+        label = f"sample {self.sample_id!r}{where}"
+        grid = tuple(np.shape(self.occupancy))
+        if len(grid) != 3:
+            raise ShardError(f"{label}: occupancy must be (nx, ny, nz), got {grid}")
+        if np.shape(self.sdf) != grid:
+            raise ShardError(f"{label}: sdf shape {np.shape(self.sdf)} differs from occupancy {grid}")
+        if np.shape(self.fields) != (len(FIELD_CHANNELS), *grid):
+            raise ShardError(f"{label}: fields must be {(len(FIELD_CHANNELS), *grid)}, got {np.shape(self.fields)}")
+        for name, arr in (("sdf", self.sdf), *zip(FIELD_CHANNELS, self.fields)):
+            bad = ~np.isfinite(arr)
+            if bad.any():
+                raise ShardError(f"{label}: {name} holds {int(bad.sum())} NaN/Inf values")
+        missing = [key for key in SAMPLE_ATTRS if key not in self.attrs]
+        if missing:
+            raise ShardError(f"{label}: missing attributes {missing}")
+        if self.attrs["verdict"] != "stable":
+            raise ShardError(f"{label}: verdict {self.attrs['verdict']!r}; unstable runs never enter a shard")
+        speed = float(self.attrs["speed"])
+        if not math.isfinite(speed) or speed < 0:
+            raise ShardError(f"{label}: speed must be a finite number >= 0, got {speed}")
+
+
+def sample_attrs(**values: Any) -> dict[str, Any]:
+    """Metadata for a sample, with dicts (geometry source, schedule) encoded as JSON and the schema version set."""
+    out = dict(values, schema_version=SCHEMA_VERSION)
+    for key in ("geometry_source", "schedule"):
+        if key in out and not isinstance(out[key], str):
+            out[key] = json.dumps(out[key], sort_keys=True, default=str)
+    return out
+
+
+def write_shard(path: str | os.PathLike[str], samples: Sequence[Sample], flow_dtype: str = "float32") -> Path:
+    """Write ``samples`` to a new shard at ``path`` atomically (temporary file, then rename).
+
+    Every sample is validated first, so nothing is written if any breaks the schema.
+    An existing shard at ``path`` is never overwritten. On any error (a full disk
+    included) the temporary file is removed and the error re-raised.
+    """
+    import h5py
+
+    path = Path(path)
+    if path.suffix != SHARD_SUFFIX:
+        raise ShardError(f"a shard's name must end in {SHARD_SUFFIX}: {path}")
+    if path.exists():
+        raise ShardError(f"shard {path} exists already; shards are never overwritten")
+    if flow_dtype not in ("float32", "float16"):
+        raise ShardError(f"flow_dtype must be float32 or float16, got {flow_dtype!r}")
+    if not samples:
+        raise ShardError("a shard needs at least one sample")
+    ids = [s.sample_id for s in samples]
+    if len(set(ids)) != len(ids):
+        raise ShardError(f"duplicate sample ids in one shard: {sorted({i for i in ids if ids.count(i) > 1})}")
+    for s in samples:
+        s.validate()
+        if flow_dtype == "float16" and np.abs(s.fields).max() > np.finfo(np.float16).max:
+            raise ShardError(f"sample {s.sample_id!r}: values exceed the float16 range")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp_name = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".tmp", dir=path.parent)
+    os.close(fd)
+    tmp = Path(tmp_name)
+    try:
+        with h5py.File(tmp, "w") as f:
+            f.attrs.update(schema=SCHEMA, schema_version=SCHEMA_VERSION, windplan_version=__version__,
+                           created_utc=time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()))
+            root = f.create_group("samples")
+            for s in samples:
+                g = root.create_group(s.sample_id)
+                grid = s.occupancy.shape
+                opts = {"chunks": grid, "compression": "gzip", "compression_opts": 4, "shuffle": True}
+                g.create_dataset("sdf", data=np.asarray(s.sdf, np.float32), **opts)
+                g.create_dataset("occupancy", data=np.asarray(s.occupancy, np.uint8), **opts)
+                for name, arr in zip(FIELD_CHANNELS, s.fields):
+                    g.create_dataset(name, data=np.asarray(arr, flow_dtype), **opts)
+                g.attrs.update({k: _h5_value(v) for k, v in s.attrs.items()})
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    return path
+
+
+def _h5_value(value: Any) -> Any:
+    if isinstance(value, (list, tuple)):
+        return np.asarray(value)
+    if isinstance(value, Mapping):
+        return json.dumps(value, sort_keys=True, default=str)
+    return value
+
+
+def _check_root(f: Any, path: Path) -> None:
+    if f.attrs.get("schema") != SCHEMA or "samples" not in f:
+        raise ShardError(f"{path} is not a windplan CFD shard (schema {f.attrs.get('schema')!r})")
+    version = int(f.attrs.get("schema_version", -1))
+    if version != SCHEMA_VERSION:
+        raise ShardError(f"{path} has schema version {version}; this windplan reads version {SCHEMA_VERSION}")
+
+
+def read_group(group: Any, where: str = "") -> Sample:
+    """Read and validate one sample group of an open shard (raises :class:`ShardError` naming what is wrong)."""
+    missing = [name for name in ARRAYS if name not in group]
+    sample_id = group.name.rsplit("/", 1)[-1]
+    if missing:
+        raise ShardError(f"sample {sample_id!r}{where}: missing arrays {missing}")
+    attrs = {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in group.attrs.items()}
+    fields = np.stack([np.asarray(group[name][...], np.float32) for name in FIELD_CHANNELS])
+    sample = Sample(sample_id, np.asarray(group["sdf"][...], np.float32), group["occupancy"][...].astype(bool),
+                    fields, attrs)
+    sample.validate(where)
+    return sample
+
+
+def sample_ids(path: str | os.PathLike[str]) -> list[str]:
+    """The sample ids stored in a shard, without reading any array."""
+    import h5py
+
+    path = Path(path)
+    try:
+        with h5py.File(path, "r") as f:
+            _check_root(f, path)
+            return list(f["samples"].keys())
+    except OSError as exc:
+        raise ShardError(f"cannot open shard {path}: {exc}") from exc
+
+
+def iter_samples(path: str | os.PathLike[str]) -> Iterator[Sample]:
+    """Yield every sample of a shard, validated."""
+    import h5py
+
+    path = Path(path)
+    try:
+        f = h5py.File(path, "r")
+    except OSError as exc:
+        raise ShardError(f"cannot open shard {path}: {exc}") from exc
+    with f:
+        _check_root(f, path)
+        for sid in f["samples"]:
+            yield read_group(f["samples"][sid], where=f" in {path.name}")
+
+
+def list_shards(directory: str | os.PathLike[str]) -> list[Path]:
+    """Shards in ``directory`` (sorted; temporary files of unfinished writes are not shards)."""
+    return sorted(p for p in Path(directory).glob(f"*{SHARD_SUFFIX}") if not p.name.startswith("."))
