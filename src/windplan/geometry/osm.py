@@ -330,9 +330,10 @@ def _read(path: Path) -> tuple[list[_Raw], dict[str, int], tuple[float, float, f
     raws: list[_Raw] = []
     # Ways: id -> all node locations valid (needed to tell cut relations from broken ones).
     way_complete: dict[int, bool] = {}
-    building_ways: dict[int, bool] = {}  # id -> closed
+    building_ways: dict[int, tuple[list[tuple[float, float]], dict[str, str]]] = {}  # closed, complete
     building_rels: dict[int, list[int]] = {}  # id -> member way ids
     rel_areas: set[int] = set()
+    cut: set[str] = set()  # ids, as a way can be seen both as a way and as a failed area
     lon_lo = lat_lo = math.inf
     lon_hi = lat_hi = -math.inf
 
@@ -354,11 +355,15 @@ def _read(path: Path) -> tuple[list[_Raw], dict[str, int], tuple[float, float, f
                 complete = all(n.location.valid() for n in obj.nodes)
                 way_complete[obj.id] = complete
                 if _is_on(obj.tags.get("building")) or _is_on(obj.tags.get("building:part")):
-                    building_ways[obj.id] = obj.is_closed()
                     if not complete:
-                        counts["edge_cut"] += 1
+                        cut.add(f"w{obj.id}")
                     elif not obj.is_closed():
                         counts["not_closed"] += 1
+                    else:
+                        # Kept in case the area assembler rejects the ring (a bow-tie):
+                        # make_valid can still recover its footprint.
+                        ring = [(n.location.lon, n.location.lat) for n in obj.nodes]
+                        building_ways[obj.id] = (ring, dict(obj.tags))
             elif obj.is_relation():
                 tags = obj.tags
                 if tags.get("type") == "multipolygon" and (_is_on(tags.get("building")) or _is_on(tags.get("building:part"))):
@@ -372,9 +377,15 @@ def _read(path: Path) -> tuple[list[_Raw], dict[str, int], tuple[float, float, f
                     rel_areas.add(obj.orig_id())
                 try:
                     geom = shapely.from_wkb(bytes.fromhex(wkb.create_multipolygon(obj)))
-                except (osmium.InvalidLocationError, RuntimeError):
+                except osmium.InvalidLocationError:
                     # A ring with a node outside the extract: pyosmium cannot build it.
-                    counts["edge_cut"] += 1
+                    cut.add(oid)
+                    continue
+                except RuntimeError:
+                    # An invalid ring: a way is rebuilt from its nodes below and repaired;
+                    # a relation is lost.
+                    if not obj.from_way():
+                        counts["invalid_skipped"] += 1
                     continue
                 raws.append(_Raw(oid, geom, dict(tags)))
     except RuntimeError as err:
@@ -384,15 +395,21 @@ def _read(path: Path) -> tuple[list[_Raw], dict[str, int], tuple[float, float, f
         if rid in rel_areas:
             continue
         if any(not way_complete.get(m, False) for m in members):
-            counts["edge_cut"] += 1  # member ways or their nodes lie outside the extract
+            cut.add(f"r{rid}")  # member ways or their nodes lie outside the extract
         else:
             counts["invalid_skipped"] += 1
-    # Closed, complete building ways that still gave no area: degenerate rings.
+    # Closed, complete building ways that gave no area have an invalid ring; make_valid
+    # (in load_buildings, after projection) repairs or rejects them.
     way_areas = {r.osm_id for r in raws if r.osm_id.startswith("w")}
-    for wid, closed in building_ways.items():
-        if closed and way_complete.get(wid, False) and f"w{wid}" not in way_areas:
-            counts["invalid_skipped"] += 1
+    for wid, (ring, tags) in building_ways.items():
+        if f"w{wid}" in way_areas:
+            continue
+        if len(ring) < 4:
+            counts["invalid_skipped"] += 1  # fewer than three distinct corners
+            continue
+        raws.append(_Raw(f"w{wid}", Polygon(ring), tags))
 
+    counts["edge_cut"] = len(cut)
     bbox = (lon_lo, lat_lo, lon_hi, lat_hi) if math.isfinite(lon_lo) else None
     return raws, dict(counts), bbox
 
