@@ -197,6 +197,7 @@ def bucket_search(
 def astar_search(
     half_cost: np.ndarray,
     offsets: np.ndarray,
+    steps: np.ndarray,
     lengths: np.ndarray,
     start: int,
     goal: int,
@@ -206,8 +207,9 @@ def astar_search(
     """Exact A* with an indexed binary heap (decrease-key) and the octile heuristic.
 
     ``h(v) = h_scale * octile(v, goal)``, with ``octile`` the obstacle-free 26-connected path
-    length in cells and ``h_scale = dx * min cost``. ``shape`` is the padded grid shape, used
-    to recover ``(i, j, k)`` from flat indices for the heuristic.
+    length in cells and ``h_scale = dx * min cost``. ``steps`` are the ``(26, 3)`` index steps
+    matching ``offsets``; ``shape`` is the padded grid shape, used to recover ``(i, j, k)``
+    from a flat index once per settled cell (integer division is slow in the inner loop).
 
     Returns ``(distance to goal or inf, parent directions, number of settled cells)``.
     """
@@ -265,6 +267,9 @@ def astar_search(
             break
         gu = g[u]
         hu = half_cost[u]
+        ui = u // (ny * nz) - gi
+        uj = (u // nz) % ny - gj
+        uk = u % nz - gk
         for d in range(n_dir):
             v = u + offsets[d]
             if closed[v]:
@@ -276,9 +281,9 @@ def astar_search(
             if nd < g[v]:
                 g[v] = nd
                 parent[v] = d
-                a = abs(v // (ny * nz) - gi)
-                b = abs((v // nz) % ny - gj)
-                c3 = abs(v % nz - gk)
+                a = abs(ui + steps[d, 0])
+                b = abs(uj + steps[d, 1])
+                c3 = abs(uk + steps[d, 2])
                 # octile distance: sort the three offsets descending
                 if a < b:
                     a, b = b, a

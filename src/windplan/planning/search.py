@@ -12,7 +12,7 @@ Two exact searches are compiled with numba (:mod:`windplan.planning._kernels`); 
 soon as the goal is settled, and both search only the cells of the corridor (cropped to its
 bounding index box, padded with one ``+inf`` layer), which is the largest saving.
 
-*Bucket Dijkstra* (``method="bucket"``, the default). Let ``w_min = dx * c_min`` where
+*Bucket Dijkstra* (``method="bucket"``). Let ``w_min = dx * c_min`` where
 ``c_min`` is the smallest finite cost in the corridor: every edge costs at least ``w_min``
 (the shortest step is ``dx`` and the mean of two costs is at least ``c_min``). Tentative
 distances go into buckets of width ``delta = w_min (1 - 1e-6) < w_min``, bucket
@@ -26,11 +26,12 @@ distances ``>= i delta + w_min > (i + 1) delta``, so a drained bucket never refi
 order inside a bucket does not matter. The 1e-6 margin absorbs rounding in ``d / delta`` for
 any bucket number below about 1e9. Buckets are a circular window over the next
 ``ceil(w_max / delta) + 2`` buckets (capped); a distance beyond it waits in an overflow heap.
-Every queue operation is O(1) except for overflow entries (e.g. 1e6-cost cells), which is why
-it beats a binary heap. It is chosen when the number of buckets to scan is moderate
-(``c_max / c_min`` and the goal distance over ``delta`` are bounded); else:
+Every queue operation is O(1) except for overflow entries (e.g. 1e6-cost cells); measured
+here it was nevertheless slower than A* (its list walks are less cache-friendly and it has no
+heuristic), so it serves as an independent exact check. It needs ``c_min > 0`` and refuses
+(``method="auto"`` never picks it) when the buckets to scan would exceed ``MAX_BUCKET_SCANS``.
 
-*A\\** (``method="astar"``) with an indexed binary heap (decrease-key over flat indices) and
+*A\\** (``method="astar"``, the default) with an indexed binary heap (decrease-key over flat indices) and
 ``h(v) = dx * c_min * octile(v, goal)``, where ``octile`` is the obstacle-free 26-connected
 path length in cells (``sqrt3 d3 + sqrt2 (d2 - d3) + (d1 - d2)`` for the sorted offsets
 ``d1 >= d2 >= d3``). ``h`` is consistent: one step ``u -> v`` costs at least
@@ -65,7 +66,7 @@ _STEP_NORMS: np.ndarray = np.sqrt((STEPS**2).sum(axis=1).astype(float))
 
 #: Largest circular bucket window (slots); beyond it distances wait in the overflow heap.
 MAX_BUCKETS: int = 1 << 20
-#: Above this many buckets to scan (goal distance estimate / bucket width), A* is used.
+#: Above this many buckets to scan (goal distance estimate / bucket width) the bucket search refuses.
 MAX_BUCKET_SCANS: float = 2e8
 
 
@@ -178,8 +179,8 @@ def find_path(
         Allowed flight volume [m]: the search may use the cells whose centres lie in this
         closed box (plus the start and goal cells). ``None``: the whole grid.
     method
-        ``"bucket"`` (bucket-queue Dijkstra), ``"astar"`` (A* with an indexed heap), or
-        ``"auto"`` (bucket unless the cost range would make it scan too many buckets).
+        ``"astar"`` (A* with an indexed heap, the fastest measured here), ``"bucket"``
+        (bucket-queue Dijkstra, exact too) or ``"auto"`` (A*).
 
     Returns
     -------
@@ -248,17 +249,23 @@ def find_path(
     delta = dx * c_min * (1.0 - 1e-6)
     n_buckets = int(min(math.ceil(math.sqrt(3.0) * dx * c_max / delta) + 2, MAX_BUCKETS))
     if method == "auto":
+        method = "astar"
+    if method == "bucket":
         # buckets scanned ~ goal distance / delta; estimate the distance with the median cost
         estimate = np.linalg.norm(p_goal - p_start) * float(np.median(finite)) * 1.5 + dx * c_max
-        method = "bucket" if estimate / delta < MAX_BUCKET_SCANS else "astar"
-    if method not in ("bucket", "astar"):
+        if estimate / delta > MAX_BUCKET_SCANS:
+            raise PlanningError(
+                f"the bucket search would scan about {estimate / delta:.2g} buckets (costs span "
+                f"{c_min:.3g} to {c_max:.3g}); use method='astar'"
+            )
+    elif method != "astar":
         raise PlanningError(f"unknown search method {method!r}; use 'auto', 'bucket' or 'astar'")
 
     t0 = time.perf_counter()
     if method == "bucket":
         total, parent, settled = _kernels.bucket_search(half, offsets, lengths, s_flat, g_flat, delta, n_buckets)
     else:
-        total, parent, settled = _kernels.astar_search(half, offsets, lengths, s_flat, g_flat, pshape, dx * c_min)
+        total, parent, settled = _kernels.astar_search(half, offsets, STEPS, lengths, s_flat, g_flat, pshape, dx * c_min)
     seconds = time.perf_counter() - t0
     if not np.isfinite(total):
         raise PlanningError(

@@ -1,0 +1,110 @@
+import numpy as np
+import pytest
+from skimage.graph import MCP_Geometric
+
+from windplan.geometry import Box
+from windplan.planning import PlanningError, find_path, path_cost, polyline_cost
+from windplan.planning.search import corridor_index_bounds
+
+
+def oracle(cost, s, g):
+    mcp = MCP_Geometric(cost)
+    cum, _ = mcp.find_costs(starts=[s], ends=[g])
+    return float(cum[g])
+
+
+@pytest.mark.parametrize("method", ["astar", "bucket"])
+@pytest.mark.parametrize("seed", [0, 1, 2, 3])
+def test_optimum_matches_skimage(seed, method, make_field):
+    cost = make_field((14, 11, 7), seed)
+    dx = 0.7
+    origin = np.array([10.0, -3.0, 1.0])
+    s, g = (0, 0, 0), (13, 10, 6)
+    res = find_path(cost, origin + (np.add(s, 0.5)) * dx, origin + (np.add(g, 0.5)) * dx, dx=dx, origin=origin, method=method)
+    expected = oracle(cost, s, g) * dx
+    assert res.cost == pytest.approx(expected, rel=1e-9)
+    assert tuple(res.cells[0]) == s and tuple(res.cells[-1]) == g
+    steps = np.abs(np.diff(res.cells, axis=0))
+    assert steps.max() == 1 and np.all(steps.sum(axis=1) >= 1)
+    assert np.all(np.isfinite(cost[tuple(res.cells.T)]))
+    assert path_cost(cost, res.cells, dx=dx) == pytest.approx(res.cost, rel=1e-12)
+    np.testing.assert_allclose(res.points, origin + (res.cells + 0.5) * dx)
+
+
+@pytest.mark.parametrize("method", ["astar", "bucket"])
+@pytest.mark.parametrize("seed", [4, 5, 6])
+def test_optimum_in_corridor_matches_skimage(seed, method, make_field):
+    cost = make_field((16, 16, 8), seed, blocked=0.15)
+    corridor = Box((2.0, 1.0, 0.0), (11.0, 14.0, 5.0))  # dx = 1, origin 0: cells 2..10, 1..13, 0..4
+    lo, hi = corridor_index_bounds(corridor, np.zeros(3), 1.0, cost.shape)
+    assert tuple(lo) == (2, 1, 0) and tuple(hi) == (10, 13, 4)
+    s, g = (3, 2, 0), (10, 13, 4)
+    cost[s] = cost[g] = 1.0
+    masked = np.full_like(cost, np.inf)
+    masked[2:11, 1:14, 0:5] = cost[2:11, 1:14, 0:5]
+    expected = oracle(masked, s, g)
+    if not np.isfinite(expected):
+        pytest.skip("this seed blocks the corridor")
+    res = find_path(cost, np.add(s, 0.5), np.add(g, 0.5), dx=1.0, corridor=corridor, method=method)
+    assert res.cost == pytest.approx(expected, rel=1e-9)
+    assert np.all(res.cells >= lo) and np.all(res.cells <= hi)
+    # the corridor can only make the path dearer
+    assert res.cost >= oracle(cost, s, g) - 1e-9
+
+
+def test_finite_huge_obstacles_and_flat_field(make_field):
+    cost = make_field((12, 12, 6), 9)
+    cost[np.isinf(cost)] = 1e6
+    for method in ("astar", "bucket"):
+        res = find_path(cost, (0.5, 0.5, 0.5), (11.5, 11.5, 5.5), dx=1.0, method=method)
+        assert res.cost == pytest.approx(oracle(cost, (0, 0, 0), (11, 11, 5)), rel=1e-9)
+    flat = np.ones((10, 10, 10))
+    res = find_path(flat, (0.5, 0.5, 0.5), (9.5, 9.5, 9.5), dx=1.0)
+    assert res.cost == pytest.approx(9 * np.sqrt(3))
+
+
+def test_same_cell():
+    res = find_path(np.ones((3, 3, 3)), (0.2, 0.2, 0.2), (0.8, 0.9, 0.1), dx=1.0)
+    assert res.cost == 0.0 and len(res.cells) == 1
+
+
+def test_errors():
+    cost = np.ones((6, 6, 4))
+    cost[3, :, :] = np.inf
+    kw = dict(dx=1.0)
+    with pytest.raises(PlanningError, match="start .* outside the domain"):
+        find_path(cost, (-0.5, 1, 1), (1, 1, 1), **kw)
+    with pytest.raises(PlanningError, match="goal .* outside the domain"):
+        find_path(cost, (1, 1, 1), (1, 1, 9), **kw)
+    with pytest.raises(PlanningError, match="start cell .* impassable"):
+        find_path(cost, (3.5, 1, 1), (1, 1, 1), **kw)
+    with pytest.raises(PlanningError, match="goal cell .* impassable"):
+        find_path(cost, (1, 1, 1), (3.2, 2, 2), **kw)
+    with pytest.raises(PlanningError, match="cannot be reached"):
+        find_path(cost, (1, 1, 1), (5, 5, 1), **kw)
+    open_cost = np.ones((6, 6, 4))
+    corridor = Box((0, 0, 0), (6, 3, 4))
+    with pytest.raises(PlanningError, match="outside the corridor"):
+        find_path(open_cost, (1, 1, 1), (5, 5, 1), corridor=corridor, **kw)
+    blocked = open_cost.copy()
+    blocked[3, 0:3, :] = np.inf  # a wall across the corridor, but not across the domain
+    find_path(blocked, (1, 1, 1), (5, 1, 1), **kw)
+    with pytest.raises(PlanningError, match="inside the corridor"):
+        find_path(blocked, (1, 1, 1), (5, 1, 1), corridor=corridor, **kw)
+    nan = open_cost.copy()
+    nan[2, 2, 2] = np.nan
+    with pytest.raises(PlanningError, match="NaN"):
+        find_path(nan, (1, 1, 1), (5, 5, 1), **kw)
+    with pytest.raises(PlanningError, match="> 0"):
+        find_path(open_cost * 0, (1, 1, 1), (5, 5, 1), **kw)
+    with pytest.raises(PlanningError, match="three finite"):
+        find_path(open_cost, (1, np.nan, 1), (5, 5, 1), **kw)
+
+
+def test_path_cost_checks_and_polyline():
+    cost = np.full((5, 5, 5), 2.0)
+    assert path_cost(cost, np.array([[0, 0, 0], [1, 1, 1]]), dx=0.5) == pytest.approx(np.sqrt(3))
+    with pytest.raises(PlanningError, match="not 26-neighbours"):
+        path_cost(cost, np.array([[0, 0, 0], [2, 0, 0]]), dx=1.0)
+    pts = np.array([[0.5, 0.5, 0.5], [4.5, 0.5, 0.5]])
+    assert polyline_cost(cost, pts, dx=1.0) == pytest.approx(8.0)
