@@ -2,9 +2,14 @@
 
 from __future__ import annotations
 
+import bz2
+import gzip
 import math
 import socket
-import warnings
+import threading
+import urllib.parse
+from collections.abc import Iterator
+from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from pathlib import Path
 
 import pytest
@@ -406,3 +411,75 @@ def test_overpass_format_file_loads_offline(synthetic: tuple[list[Building], Loa
     text = Path(report_path(synthetic)).read_text()
     assert "Overpass API" in text and "<relation" in text
     assert "r10" in by_id(synthetic[0])
+
+
+class FakeOverpass:
+    """A localhost stand-in for the Overpass API (no network): answers every POST with ``body``."""
+
+    def __init__(self, body: bytes, status: int = 200) -> None:
+        self.queries: list[str] = []
+        outer = self
+
+        class Handler(BaseHTTPRequestHandler):
+            def do_POST(self) -> None:  # noqa: N802 (http.server's name)
+                length = int(self.headers.get("Content-Length", 0))
+                form = urllib.parse.parse_qs(self.rfile.read(length).decode())
+                outer.queries.append(form["data"][0])
+                self.send_response(status)
+                self.send_header("Content-Type", "application/osm3s+xml")
+                self.end_headers()
+                self.wfile.write(body)
+
+            def log_message(self, *args: object) -> None:
+                pass
+
+        self.server = ThreadingHTTPServer(("127.0.0.1", 0), Handler)
+        self.url = f"http://127.0.0.1:{self.server.server_address[1]}/api/interpreter"
+        self.thread = threading.Thread(target=self.server.serve_forever, kwargs={"poll_interval": 0.05}, daemon=True)
+
+
+@pytest.fixture
+def fake_overpass(synthetic: tuple[list[Building], LoadReport]) -> Iterator[FakeOverpass]:
+    fake = FakeOverpass(Path(report_path(synthetic)).read_bytes())
+    fake.thread.start()
+    yield fake
+    fake.server.shutdown()
+    fake.server.server_close()
+
+
+def test_overpass_one_query_saved_and_reproducible(
+    tmp_path: Path, fake_overpass: FakeOverpass, synthetic: tuple[list[Building], LoadReport]
+) -> None:
+    out = tmp_path / "area.osm"
+    buildings, report = load_buildings_online(out, bbox=(60.169, 24.939, 60.173, 24.950), url=fake_overpass.url)
+    assert len(fake_overpass.queries) == 1  # exactly one request
+    assert fake_overpass.queries[0] == overpass_query(bbox=(60.169, 24.939, 60.173, 24.950))
+    assert [p.name for p in tmp_path.iterdir()] == ["area.osm"]  # no temporary file left
+    again, _ = load_buildings(out)  # offline, later: the same buildings
+    assert [b.osm_id for b in again] == [b.osm_id for b in buildings] == [b.osm_id for b in synthetic[0]]
+    assert report.n_buildings == synthetic[1].n_buildings
+
+
+def test_overpass_error_page_writes_nothing(tmp_path: Path) -> None:
+    for body, status, match in (
+        (b"<html><body>rate limited</body></html>", 200, "did not return OSM XML"),
+        (b"busy", 429, "HTTP 429"),
+        (b'<?xml version="1.0"?><osm><remark> runtime error: Query timed out </remark></osm>', 200, "reported an error"),
+    ):
+        fake = FakeOverpass(body, status)
+        fake.thread.start()
+        try:
+            with pytest.raises(GeometryError, match=match):
+                fetch_overpass(tmp_path / "x.osm", point=(60.17, 24.94), radius=100, url=fake.url)
+        finally:
+            fake.server.shutdown()
+            fake.server.server_close()
+        assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("suffix", [".osm.gz", ".osm.bz2"])
+def test_compressed_xml(tmp_path: Path, synthetic: tuple[list[Building], LoadReport], suffix: str) -> None:
+    data = Path(report_path(synthetic)).read_bytes()
+    path = tmp_path / f"synthetic{suffix}"
+    path.write_bytes(gzip.compress(data) if suffix == ".osm.gz" else bz2.compress(data))
+    assert load_buildings(path)[1].n_buildings == synthetic[1].n_buildings
