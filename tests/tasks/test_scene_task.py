@@ -53,3 +53,25 @@ def test_scenario_configs_carry_corridors_inside_their_domains():
 def test_unknown_scenario_kind_is_refused():
     with pytest.raises(GeometryError, match="unknown scenario kind"):
         build_scene({"kind": "lidar"})
+
+
+@pytest.mark.parametrize("city", ["helsinki", "kotka"])
+def test_scene_task_cuts_a_real_osm_tile(tmp_path, city):
+    cfg = _compose([f"scenario={city}", "scenario.dx=8.0", "scenario.shape=[96,96,20]", f"paths.output_dir={tmp_path}"])
+    summary = run(cfg)
+    assert summary["crs"] == "EPSG:32635" and summary["shape"] == [96, 96, 20]
+    assert summary["solid_cells"] > 0 and 0.02 < summary["plan_area_fraction"] < 0.5
+    assert summary["source"]["n_buildings"] > 10
+    rotated = run(_compose([f"scenario={city}", "scenario.dx=8.0", "scenario.shape=[96,96,20]", "wind_from_deg=180",
+                            f"paths.output_dir={tmp_path / 'rotated'}"]))
+    assert rotated["rotation_deg"] == 90.0
+    assert rotated["solid_cells"] == pytest.approx(summary["solid_cells"], rel=0.05)
+
+
+def test_scene_task_lists_the_densest_tiles(tmp_path):
+    result = run(_compose(["scenario=kotka", "list_tiles=true", "top_tiles=4", f"paths.output_dir={tmp_path}"]))
+    fractions = [t["plan_area_fraction"] for t in result["tiles"]]
+    assert len(fractions) == 4 and fractions == sorted(fractions, reverse=True) and result["candidates"] >= 4
+    assert json.loads((tmp_path / "tiles.json").read_text())["tiles"] == result["tiles"]
+    with pytest.raises(GeometryError, match="needs an OSM scenario"):
+        run(_compose(["scenario=scenario1", "list_tiles=true", f"paths.output_dir={tmp_path}"]))

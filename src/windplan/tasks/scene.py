@@ -11,7 +11,8 @@ import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
 from windplan.geometry.plots import plot_heightmap, plot_scene_3d
-from windplan.geometry.rotation import to_model_frame
+from windplan.geometry import GeometryError
+from windplan.geometry.rotation import flow_angle_deg
 from windplan.tasks.scenes import build_scene, corridor_of
 
 log = logging.getLogger(__name__)
@@ -27,12 +28,12 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     spec = OmegaConf.to_container(cfg.scenario, resolve=True)
     out = Path(cfg.paths.output_dir)
     out.mkdir(parents=True, exist_ok=True)
-    scene = build_scene(spec)
+    if cfg.list_tiles:
+        return _list_tiles(spec, out, cfg.top_tiles)
     wind_from = cfg.wind_from_deg if cfg.wind_from_deg is not None else spec.get("wind_from_deg", 270.0)
-    corridor = corridor_of(spec)
-    if scene.rotation_deg == 0.0 and wind_from != 270.0:
-        scene = to_model_frame(scene, wind_from)
-        corridor = None  # the corridor is drawn in the world frame only
+    rotated = flow_angle_deg(wind_from) != 0.0
+    scene = build_scene(spec, wind_from_deg=wind_from if rotated else None)
+    corridor = None if rotated else corridor_of(spec)  # the corridor is given in the world frame
     sdf = scene.sdf()
     plot_heightmap(scene, out / "heightmap.png", corridor=corridor)
     plot_scene_3d(scene, out / "scene3d.png")
@@ -44,3 +45,26 @@ def run(cfg: DictConfig) -> dict[str, Any]:
              scene.name, "x".join(map(str, scene.shape)), scene.dx, summary["solid_cells"],
              summary["plan_area_fraction"], out)
     return summary
+
+
+def _list_tiles(spec: dict[str, Any], out: Path, top: int) -> dict[str, Any]:
+    """Print and save (``tiles.json``) the densest candidate tiles of an OSM scenario's file."""
+    if spec.get("kind") != "osm":
+        raise GeometryError(f"list_tiles needs an OSM scenario, not kind {spec.get('kind')!r}")
+    from windplan.geometry.osm import load_buildings
+    from windplan.geometry.tiles import list_tiles
+
+    buildings, report = load_buildings(spec["file"], storey_height=spec.get("storey_height", 3.0),
+                                       default_height=spec.get("default_height", 9.0),
+                                       keep_roofs=spec.get("keep_roofs", False))
+    tiles = list_tiles(buildings, spec["footprint"], extent=report.extent)
+    rows = [{"centre": [round(c[0], 1), round(c[1], 1)], "plan_area_fraction": round(f, 4), "buildings": n}
+            for c, f, n in tiles[:top]]
+    log.info("%d candidate %g m tiles in %s (%s); densest first:", len(tiles), spec["footprint"], spec["file"], report.crs)
+    for row in rows:
+        log.info("  centre=[%.1f, %.1f]  plan-area fraction %.3f  %d buildings", *row["centre"],
+                 row["plan_area_fraction"], row["buildings"])
+    result = {"file": spec["file"], "crs": report.crs, "candidates": len(tiles), "tiles": rows,
+              "report": report.as_dict()}
+    (out / "tiles.json").write_text(json.dumps(result, indent=2, default=str))
+    return result

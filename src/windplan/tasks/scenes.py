@@ -10,6 +10,7 @@ from collections.abc import Mapping
 from typing import Any
 
 from windplan.geometry import Box, GeometryError, Scene
+from windplan.geometry.rotation import to_model_frame
 
 
 def corridor_of(spec: Mapping[str, Any]) -> Box | None:
@@ -18,17 +19,33 @@ def corridor_of(spec: Mapping[str, Any]) -> Box | None:
     return None if box is None else Box(tuple(box["lo"]), tuple(box["hi"]))
 
 
-def build_scene(spec: Mapping[str, Any]) -> Scene:
-    """Build the world-frame scene a scenario config describes (``kind``: windtunnel, osm or mesh)."""
+def build_scene(spec: Mapping[str, Any], wind_from_deg: float | None = None) -> Scene:
+    """Build the scene a scenario config describes (``kind``: windtunnel, osm or mesh).
+
+    With ``wind_from_deg`` None the scene is in the world frame; otherwise in the model frame
+    of that wind: map tiles rotate their polygons before rasterising (exact), other scenes
+    are resampled by :func:`~windplan.geometry.rotation.to_model_frame`.
+    """
     kind = spec.get("kind")
+    if kind == "osm":
+        from windplan.geometry.tiles import load_tile
+
+        return load_tile(spec["file"], centre=spec.get("centre"), centre_lonlat=spec.get("centre_lonlat"),
+                         footprint=spec["footprint"], dx=spec["dx"], shape=spec["shape"],
+                         wind_from_deg=270.0 if wind_from_deg is None else wind_from_deg, name=spec.get("name"),
+                         storey_height=spec.get("storey_height", 3.0),
+                         default_height=spec.get("default_height", 9.0),
+                         keep_roofs=spec.get("keep_roofs", False))
     if kind == "windtunnel":
         from windplan.geometry.windtunnel import named_scene
 
-        return named_scene(spec["name"], dx=spec["dx"])
-    if kind == "mesh":
+        scene = named_scene(spec["name"], dx=spec["dx"])
+    elif kind == "mesh":
         from windplan.geometry.mesh import scene_from_mesh
 
-        return scene_from_mesh(spec["file"], dx=spec["dx"], scale=spec.get("scale", 1.0),
-                               padding=spec.get("padding", 0.0), repair=spec.get("repair", True),
-                               name=spec.get("name"))
-    raise GeometryError(f"unknown scenario kind {kind!r}; use windtunnel, osm or mesh")
+        scene = scene_from_mesh(spec["file"], dx=spec["dx"], scale=spec.get("scale", 1.0),
+                                padding=spec.get("padding", 0.0), repair=spec.get("repair", True),
+                                name=spec.get("name"))
+    else:
+        raise GeometryError(f"unknown scenario kind {kind!r}; use windtunnel, osm or mesh")
+    return scene if wind_from_deg is None else to_model_frame(scene, wind_from_deg)

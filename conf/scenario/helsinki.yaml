@@ -1,0 +1,18 @@
+# A helsinki_centre OpenStreetMap tile (data/osm/, © OpenStreetMap contributors, ODbL) in the paper's
+# volume: buildings of a 500 m x 500 m footprint in 256 x 256 x 80 cells at 4 m.
+kind: osm
+name: helsinki_centre
+file: ${paths.data_dir}/osm/helsinki_centre.osm.pbf
+centre: null          # tile centre [x, y] in the file's UTM CRS [m]; null = the densest tile
+centre_lonlat: null   # or the centre as [lon, lat] [deg]
+footprint: 500.0      # [m] side of the square whose buildings (by centroid) are kept
+dx: 4.0
+shape: [256, 256, 80]
+storey_height: 3.0    # [m] per building:levels
+default_height: 9.0   # [m] for buildings with neither height nor levels
+keep_roofs: false     # building=roof canopies are skipped by default
+wind_from_deg: 270
+speed: 5.0
+corridor: null
+start: null
+goal: null
