@@ -65,6 +65,7 @@ _FEET_RE = re.compile(rf"^\s*({_NUMBER})\s*(?:ft|feet|foot|')\s*$", re.IGNORECAS
 _FEET_INCHES = re.compile(rf"^\s*({_NUMBER})\s*'\s*({_NUMBER})\s*(?:\"|'')\s*$")
 # Taller than any building on Earth: a typo or a wrong unit, not a height.
 _MAX_HEIGHT = 1000.0
+_MAX_LEVELS = 300.0
 
 
 @dataclass(frozen=True)
@@ -203,7 +204,7 @@ def parse_levels(value: str | None) -> float | None:
     if not re.fullmatch(_NUMBER, text):
         return None
     levels = _to_float(text)
-    if not math.isfinite(levels) or levels < 0.0 or levels * 1.0 > _MAX_HEIGHT:
+    if not math.isfinite(levels) or levels < 0.0 or levels > _MAX_LEVELS:
         return None
     return levels
 

@@ -404,4 +404,4 @@ def time_cut_tile(path: str | os.PathLike[str], repeats: int = 20, **cut_options
         t0 = time.perf_counter()
         cut_tile(**case)
         times.append(time.perf_counter() - t0)
-    return {"median_s": float(np.median(times)), "min_s": float(np.min(times)), "repeats": float(len(times))}
+    return {"median_s": float(np.median(times)), "min_s": float(np.min(times)), "repeats": float(len(times))}  # all floats: one JSON type
