@@ -1,0 +1,274 @@
+"""A complete plan (path, waypoints, trajectory, Crazyflie pieces) and its JSON / CSV files.
+
+The JSON plan is versioned: ``{"format": "windplan.plan", "version": 1, ...}``. It stores the
+trajectory exactly (the quintic B-spline's knots and coefficients) as well as samples, so a
+loaded plan evaluates identically without refitting.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from scipy.interpolate import BSpline
+
+from windplan.geometry.scene import Box
+from windplan.planning.crazyflie import Poly4DPiece, fit_poly4d
+from windplan.planning.errors import PlanningError
+from windplan.planning.safety import ClearanceChecker
+from windplan.planning.search import PathResult, find_path, path_cost, polyline_cost
+from windplan.planning.shortcut import shortcut
+from windplan.planning.trajectory import Trajectory, fit_trajectory
+
+PLAN_FORMAT = "windplan.plan"
+PLAN_VERSION = 1
+
+
+@dataclass(frozen=True)
+class Plan:
+    """Everything a flight needs, plus the numbers to judge it.
+
+    Attributes
+    ----------
+    start, goal
+        ``(3,)`` requested end points [m].
+    dx, origin, shape
+        The planning grid: spacing [m], lower corner [m], cells per axis.
+    corridor
+        The allowed box [m], or None for the whole grid.
+    cells
+        ``(n, 3)`` grid path (indices) of the optimal search.
+    waypoints
+        ``(m, 3)`` shortcut waypoints [m] the trajectory passes through.
+    trajectory
+        The smooth flight.
+    costs
+        ``grid_path`` (search cost), ``waypoints`` and ``trajectory`` (line integrals of the
+        cost along those curves) [m x cost unit].
+    poly4d
+        Crazyflie pieces, or an empty list.
+    weights
+        Challenge weights used to build the cost (plain dict), or None.
+    source
+        Provenance: scene, wind case, model checkpoint... (JSON-serialisable).
+    limits
+        ``v_max`` [m/s], ``a_max`` [m/s^2], ``clearance_m`` [m] and similar settings.
+    """
+
+    start: np.ndarray
+    goal: np.ndarray
+    dx: float
+    origin: np.ndarray
+    shape: tuple[int, int, int]
+    corridor: Box | None
+    cells: np.ndarray
+    waypoints: np.ndarray
+    trajectory: Trajectory
+    costs: dict[str, float]
+    poly4d: list[Poly4DPiece] = field(default_factory=list)
+    weights: dict[str, float] | None = None
+    source: dict[str, Any] = field(default_factory=dict)
+    limits: dict[str, float] = field(default_factory=dict)
+
+    # --- files ---------------------------------------------------------------------------
+    def to_dict(self, sample_dt: float = 0.1) -> dict[str, Any]:
+        """Plain-data form of the JSON plan (trajectory samples every ``sample_dt`` [s])."""
+        t, pos = self.trajectory.sample(sample_dt)
+        sp = self.trajectory.spline
+        return {
+            "format": PLAN_FORMAT,
+            "version": PLAN_VERSION,
+            "source": self.source,
+            "weights": self.weights,
+            "limits": self.limits,
+            "grid": {"dx": self.dx, "origin": self.origin.tolist(), "shape": list(self.shape)},
+            "corridor": None if self.corridor is None else self.corridor.as_dict(),
+            "start": self.start.tolist(),
+            "goal": self.goal.tolist(),
+            "costs": self.costs,
+            "path_cells": self.cells.tolist(),
+            "waypoints": self.waypoints.tolist(),
+            "trajectory": {
+                "kind": "bspline",
+                "degree": int(sp.k),
+                "knots": sp.t.tolist(),
+                "coefficients": np.asarray(sp.c).tolist(),
+                "waypoint_times": self.trajectory.times.tolist(),
+                "duration": self.trajectory.duration,
+                "samples": {"dt": sample_dt, "t": t.tolist(), "position": pos.tolist()},
+            },
+            "poly4d": [
+                {
+                    "duration": p.duration,
+                    "x": p.x.tolist(),
+                    "y": p.y.tolist(),
+                    "z": p.z.tolist(),
+                    "yaw": p.yaw.tolist(),
+                }
+                for p in self.poly4d
+            ],
+        }
+
+    def save_json(self, path: str | os.PathLike[str], sample_dt: float = 0.1) -> None:
+        """Write the versioned JSON plan."""
+        with open(path, "w", encoding="utf-8") as fh:
+            json.dump(self.to_dict(sample_dt), fh, indent=1)
+
+    def save_csv(self, path: str | os.PathLike[str], dt: float = 0.05) -> None:
+        """Write trajectory samples every ``dt`` [s] as CSV columns ``t, x, y, z`` [s, m]."""
+        t, pos = self.trajectory.sample(dt)
+        with open(path, "w", newline="", encoding="utf-8") as fh:
+            w = csv.writer(fh)
+            w.writerow(["t", "x", "y", "z"])
+            for ti, p in zip(t, pos):
+                w.writerow([f"{ti:.6f}", f"{p[0]:.6f}", f"{p[1]:.6f}", f"{p[2]:.6f}"])
+
+
+def load_plan(path: str | os.PathLike[str]) -> Plan:
+    """Read a JSON plan written by :meth:`Plan.save_json`.
+
+    Raises
+    ------
+    PlanningError
+        When the file is missing, not JSON, not a ``windplan.plan``, of another version, or
+        lacks a field (the message names it).
+    """
+    name = os.fspath(path)
+    try:
+        with open(name, encoding="utf-8") as fh:
+            data = json.load(fh)
+    except FileNotFoundError:
+        raise PlanningError(f"plan file {name!r} does not exist") from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise PlanningError(f"plan file {name!r} is not readable JSON: {exc}") from None
+    if not isinstance(data, dict) or data.get("format") != PLAN_FORMAT:
+        raise PlanningError(f"{name!r} is not a {PLAN_FORMAT} file (format = {data.get('format') if isinstance(data, dict) else None!r})")
+    if data.get("version") != PLAN_VERSION:
+        raise PlanningError(f"{name!r} is plan format version {data.get('version')!r}; this windplan reads version {PLAN_VERSION}")
+    try:
+        tr = data["trajectory"]
+        spline = BSpline(np.asarray(tr["knots"], float), np.asarray(tr["coefficients"], float), int(tr["degree"]))
+        traj = Trajectory(spline=spline, times=np.asarray(tr["waypoint_times"], float), waypoints=np.asarray(data["waypoints"], float))
+        grid = data["grid"]
+        corridor = None if data["corridor"] is None else Box(tuple(data["corridor"]["lo"]), tuple(data["corridor"]["hi"]))
+        pieces = [
+            Poly4DPiece(
+                duration=float(p["duration"]),
+                x=np.asarray(p["x"], np.float32),
+                y=np.asarray(p["y"], np.float32),
+                z=np.asarray(p["z"], np.float32),
+                yaw=np.asarray(p["yaw"], np.float32),
+            )
+            for p in data["poly4d"]
+        ]
+        return Plan(
+            start=np.asarray(data["start"], float),
+            goal=np.asarray(data["goal"], float),
+            dx=float(grid["dx"]),
+            origin=np.asarray(grid["origin"], float),
+            shape=tuple(int(v) for v in grid["shape"]),  # type: ignore[arg-type]
+            corridor=corridor,
+            cells=np.asarray(data["path_cells"], np.int64).reshape(-1, 3),
+            waypoints=np.asarray(data["waypoints"], float),
+            trajectory=traj,
+            costs={k: float(v) for k, v in data["costs"].items()},
+            poly4d=pieces,
+            weights=data["weights"],
+            source=data["source"],
+            limits=data["limits"],
+        )
+    except KeyError as exc:
+        raise PlanningError(f"plan file {name!r} lacks the field {exc.args[0]!r}") from None
+    except (TypeError, ValueError) as exc:
+        raise PlanningError(f"plan file {name!r} is corrupt: {exc}") from None
+
+
+def plan_flight(
+    cost: np.ndarray,
+    occupancy: np.ndarray,
+    start: tuple[float, float, float] | np.ndarray,
+    goal: tuple[float, float, float] | np.ndarray,
+    *,
+    dx: float,
+    origin: tuple[float, float, float] = (0.0, 0.0, 0.0),
+    corridor: Box | None = None,
+    clearance_m: float = 0.0,
+    v_max: float = 1.0,
+    a_max: float = 1.0,
+    shortcut_tol: float = 0.05,
+    poly4d_error_m: float | None = 0.02,
+    weights: dict[str, float] | None = None,
+    source: dict[str, Any] | None = None,
+) -> Plan:
+    """Search, shortcut, fit a trajectory and Crazyflie pieces: the whole planning stage.
+
+    Parameters
+    ----------
+    cost
+        Cell costs ``(nx, ny, nz)`` (e.g. the flight challenge), ``+inf`` in buildings.
+    occupancy
+        Boolean ``(nx, ny, nz)``, True inside buildings.
+    start, goal
+        End points [m].
+    dx, origin
+        Grid spacing [m] and lower corner [m].
+    corridor
+        Allowed box [m], or None.
+    clearance_m
+        Clearance radius [m] from buildings and the floor: the search avoids cells whose
+        centre is closer than ``clearance_m + dx / 2``, and waypoints and trajectory samples
+        keep ``clearance_m`` (see :class:`~windplan.planning.safety.ClearanceChecker`).
+    v_max, a_max
+        Speed [m/s] and acceleration [m/s^2] limits of the trajectory.
+    shortcut_tol
+        Largest relative cost increase allowed by shortcutting.
+    poly4d_error_m
+        Tolerance [m] of the Crazyflie pieces; None skips fitting them.
+    weights, source
+        Provenance stored in the plan.
+
+    Returns
+    -------
+    Plan
+    """
+    checker = ClearanceChecker(np.asarray(occupancy, bool), dx, origin, clearance_m)
+    search_cost = checker.inflate(cost) if clearance_m > 0 else np.asarray(cost, dtype=np.float64)
+    p0 = np.asarray(start, dtype=float)
+    p1 = np.asarray(goal, dtype=float)
+    for name, p in (("start", p0), ("goal", p1)):
+        if p.shape == (3,) and np.all(np.isfinite(p)) and not checker.safe(p[None])[0]:
+            raise PlanningError(f"{name} {tuple(p)} is inside a building or within {clearance_m} m of one or the floor")
+    res: PathResult = find_path(search_cost, p0, p1, dx=dx, origin=origin, corridor=corridor)
+    dense = np.vstack([p0, res.points[1:-1], p1]) if len(res.points) > 1 else np.vstack([p0, p1])
+    waypoints = shortcut(dense, checker, cost, rel_tol=shortcut_tol)
+    traj = fit_trajectory(waypoints, v_max=v_max, a_max=a_max, checker=checker)
+    kw = dict(dx=dx, origin=origin)
+    t, pos = traj.sample(max(traj.duration / 4000, dx / (8 * v_max)))
+    costs = {
+        "grid_path": res.cost,
+        "grid_path_on_cost": path_cost(cost, res.cells, dx=dx),
+        "waypoints": polyline_cost(cost, waypoints, **kw),
+        "trajectory": polyline_cost(cost, pos, **kw),
+        "search_seconds": res.seconds,
+    }
+    pieces = fit_poly4d(traj, max_error_m=poly4d_error_m)[0] if poly4d_error_m is not None else []
+    return Plan(
+        start=p0,
+        goal=p1,
+        dx=float(dx),
+        origin=np.asarray(origin, float),
+        shape=tuple(int(v) for v in np.shape(cost)),  # type: ignore[arg-type]
+        corridor=corridor,
+        cells=res.cells,
+        waypoints=traj.waypoints,
+        trajectory=traj,
+        costs=costs,
+        poly4d=pieces,
+        weights=weights,
+        source=dict(source or {}),
+        limits={"v_max": float(v_max), "a_max": float(a_max), "clearance_m": float(clearance_m), "shortcut_tol": float(shortcut_tol)},
+    )
