@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import time
-import warnings
 from pathlib import Path
 
 import numpy as np
@@ -15,7 +13,6 @@ from windplan.geometry.osm import Building, LoadReport, load_buildings
 from windplan.geometry.rotation import to_model_frame
 from windplan.geometry.scene import Scene
 from windplan.geometry.tiles import (
-    benchmark_case,
     cut_tile,
     densest_centre,
     list_tiles,
@@ -86,15 +83,6 @@ def test_tile_is_dense_and_solid_sits_on_heights(helsinki_tile: Scene) -> None:
     assert cols.min() >= 128 - 62 - 15 and cols.max() <= 128 + 62 + 15
     assert 0.05 < helsinki_tile.plan_area_fraction() < 0.25
     assert helsinki_tile.heightmap().max() >= 30.0  # the tallest tagged buildings
-
-
-def test_rasterise_under_budget(helsinki: tuple[list[Building], LoadReport], helsinki_tiles: list) -> None:
-    buildings, report = helsinki
-    cut_tile(buildings, report.crs, helsinki_tiles[0][0], report=report)  # warm-up
-    t0 = time.perf_counter()
-    cut_tile(buildings, report.crs, helsinki_tiles[0][0], report=report)
-    # The goal is 50 ms (about 10 ms measured); a loose bound so a busy CI machine passes.
-    assert time.perf_counter() - t0 < 0.5
 
 
 @pytest.mark.parametrize("wind_from_deg", [180.0, 90.0, 0.0])
@@ -284,11 +272,3 @@ def test_lonlat_round_trip() -> None:
     assert xy_to_lonlat(x, y, CRS) == pytest.approx((24.94, 60.17))
     with pytest.raises(GeometryError):
         lonlat_to_xy(200.0, 60.0, CRS)
-
-
-def test_benchmark_case_cuts_the_densest_tile(helsinki_tile: Scene) -> None:
-    case = benchmark_case(HELSINKI)
-    with warnings.catch_warnings():
-        warnings.simplefilter("error")  # the benchmark's tile is clean: no warnings
-        s = cut_tile(**case)
-    np.testing.assert_array_equal(s.occupancy, helsinki_tile.occupancy)

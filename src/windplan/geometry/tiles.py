@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import math
 import os
-import time
 import warnings
 from collections import Counter
 from collections.abc import Sequence
@@ -382,26 +381,3 @@ def load_tile(
     if centre is None:
         centre = densest_centre(buildings, footprint, extent=report.extent)
     return cut_tile(buildings, report.crs, centre, footprint, dx, shape, wind_from_deg, name, report=report)
-
-
-def benchmark_case(path: str | os.PathLike[str], footprint: float = PAPER_FOOTPRINT) -> dict[str, Any]:
-    """Keyword arguments of :func:`cut_tile` for the densest tile of ``path``, loaded once.
-
-    For ``bench/geometry.py``: ``case = benchmark_case(p); cut_tile(**case)`` times only the
-    cut and rasterisation, not the file reading.
-    """
-    buildings, report = load_buildings(path)
-    centre = densest_centre(buildings, footprint, extent=report.extent)
-    return {"buildings": buildings, "crs": report.crs, "centre_xy": centre, "footprint": footprint, "report": report}
-
-
-def time_cut_tile(path: str | os.PathLike[str], repeats: int = 20, **cut_options: Any) -> dict[str, float]:
-    """Median and best wall time [s] of :func:`cut_tile` on the densest tile of ``path`` (file read once)."""
-    case = benchmark_case(path)
-    case.update(cut_options)
-    times = []
-    for _ in range(max(1, int(repeats))):
-        t0 = time.perf_counter()
-        cut_tile(**case)
-        times.append(time.perf_counter() - t0)
-    return {"median_s": float(np.median(times)), "min_s": float(np.min(times)), "repeats": float(len(times))}  # all floats: one JSON type
