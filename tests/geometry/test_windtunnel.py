@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from windplan.geometry import Box, GeometryError
-from windplan.geometry.windtunnel import Cylinder, named_scene, primitive_scene, scenario1, scenario2
+from windplan.geometry.windtunnel import Cylinder, named_scene, primitive_scene, scenario1, scenario2, variant
 
 
 def test_scenario1_has_a_tiered_tower_and_a_lower_block():
@@ -44,3 +44,17 @@ def test_named_scene_spacing_and_errors():
         primitive_scene("bad", 0.1, boxes=[Box((4.5, 0.0, 0.0), (5.5, 1.0, 1.0))])
     with pytest.raises(GeometryError, match="radius"):
         primitive_scene("bad", 0.1, cylinders=[Cylinder((1.0, 1.0), 0.0, 1.0)])
+
+
+@pytest.mark.parametrize("name", ["scenario1", "scenario2"])
+def test_variants_are_seeded_different_and_fit_the_tunnel(name):
+    a, b, again = variant(name, 1, dx=0.1), variant(name, 2, dx=0.1), variant(name, 1, dx=0.1)
+    np.testing.assert_array_equal(a.occupancy, again.occupancy)
+    assert (a.occupancy != b.occupancy).any()
+    assert a.source["variant_of"] == name and a.source["seed"] == 1
+    for seed in range(50):  # every variant keeps the approach flow and a free wake
+        occ = variant(name, seed, dx=0.1).occupancy
+        columns = np.flatnonzero(occ.any(axis=(1, 2)))
+        assert columns.min() * 0.1 >= 0.5 and columns.max() * 0.1 <= 3.5
+    with pytest.raises(GeometryError, match="unknown built-in scene"):
+        variant("scenario9", 0)

@@ -106,25 +106,34 @@ def _check_inside(solid: Box, domain: Box, what: str) -> None:
         raise GeometryError(f"{what} {solid.as_dict()} does not fit in the domain {domain.as_dict()}")
 
 
-def scenario1_solids(offset: tuple[float, float] = (0.0, 0.0)) -> list[Box]:
-    """The boxes of scenario 1 (tiered 2.2 m tower upstream, 1.5 m block downstream), shifted by ``offset`` [m]."""
+def scenario1_solids(offset: tuple[float, float] = (0.0, 0.0), height_scale: float = 1.0) -> list[Box]:
+    """The boxes of scenario 1 (tiered 2.2 m tower upstream, 1.5 m block downstream).
+
+    ``offset`` [m] shifts both obstacles; ``height_scale`` stretches every height.
+    """
     ox, oy = offset
+    h = check_positive("height_scale", height_scale)
     tower = (1.4 + ox, 1.8 + oy)
     block = (2.4 + ox, 1.1 + oy)
     return [
-        Box.from_centre(tower, (0.5, 0.5), (0.0, 1.0)),
-        Box.from_centre(tower, (0.4, 0.4), (1.0, 1.7)),
-        Box.from_centre(tower, (0.3, 0.3), (1.7, 2.2)),
-        Box.from_centre(block, (0.5, 0.5), (0.0, 0.75)),
-        Box.from_centre(block, (0.5, 0.5), (0.75, 1.5)),
+        Box.from_centre(tower, (0.5, 0.5), (0.0, 1.0 * h)),
+        Box.from_centre(tower, (0.4, 0.4), (1.0 * h, 1.7 * h)),
+        Box.from_centre(tower, (0.3, 0.3), (1.7 * h, 2.2 * h)),
+        Box.from_centre(block, (0.5, 0.5), (0.0, 0.75 * h)),
+        Box.from_centre(block, (0.5, 0.5), (0.75 * h, 1.5 * h)),
     ]
 
 
-def scenario2_solids(offset: tuple[float, float] = (0.0, 0.0)) -> list[Cylinder]:
-    """The staggered cylinder array of scenario 2, shifted by ``offset`` [m]."""
+def scenario2_solids(
+    offset: tuple[float, float] = (0.0, 0.0), spacing: float = 0.6, radius: float = 0.15, height: float = 1.5
+) -> list[Cylinder]:
+    """The staggered cylinder array of scenario 2: 4 columns x 3 rows ``spacing`` [m] apart.
+
+    Odd columns are shifted by half a spacing across; ``offset`` [m] shifts the whole array.
+    """
     ox, oy = offset
     return [
-        Cylinder((1.0 + 0.6 * i + ox, 0.9 + 0.6 * j + 0.3 * (i % 2) + oy), 0.15, 1.5)
+        Cylinder((1.0 + spacing * i + ox, 0.9 + spacing * j + spacing / 2 * (i % 2) + oy), radius, height)
         for i in range(4)
         for j in range(3)
     ]
@@ -142,6 +151,26 @@ def scenario2(dx: float = 0.05) -> Scene:
 
 SCENES: dict[str, Callable[[float], Scene]] = {"scenario1": scenario1, "scenario2": scenario2}
 """Built-in named scenes: name -> builder taking the grid spacing dx [m]."""
+
+
+def variant(name: str, seed: int, dx: float = 0.05) -> Scene:
+    """A random variant of a built-in scene, for training data (the same ``seed`` gives the same scene).
+
+    ``scenario1``: both obstacles shifted by up to 0.3 m in x and y, heights scaled by 0.8 to 1.1.
+    ``scenario2``: the array shifted by up to 0.2 m, spacing 0.5 to 0.7 m, radius 0.12 to 0.18 m,
+    height 1.2 to 1.8 m. Every variant still fits the tunnel with 1 m of approach flow.
+    """
+    rng = np.random.default_rng([int(seed), 7919])
+    offset = (float(rng.uniform(-0.3, 0.3)), float(rng.uniform(-0.3, 0.3)))
+    if name == "scenario1":
+        solids: dict[str, list] = {"boxes": scenario1_solids(offset, float(rng.uniform(0.8, 1.1)))}
+    elif name == "scenario2":
+        solids = {"cylinders": scenario2_solids((offset[0] * 2 / 3, offset[1] * 2 / 3), float(rng.uniform(0.5, 0.7)),
+                                                float(rng.uniform(0.12, 0.18)), float(rng.uniform(1.2, 1.8)))}
+    else:
+        raise GeometryError(f"unknown built-in scene {name!r}; choose one of {sorted(SCENES)}")
+    scene = primitive_scene(f"{name}-v{seed}", dx, **solids)
+    return scene.with_occupancy(scene.occupancy, source=dict(scene.source, variant_of=name, seed=int(seed)))
 
 
 def named_scene(name: str, dx: float = 0.05) -> Scene:
