@@ -72,16 +72,16 @@ def run_skimage(cost: np.ndarray, s: tuple[int, int, int], g: tuple[int, int, in
 
 def first_call(size: int, obstacle_cost: float) -> None:
     """Time the first call in a fresh interpreter (numba loads its cache; no compile if warm)."""
-    code = (
-        "import time, numpy as np, sys; sys.path.insert(0, 'bench'); t0 = time.perf_counter();"
-        "import planner as b; from windplan.planning import find_path; t1 = time.perf_counter();"
-        f"c = b.bench_field(b.SHAPES[{size}], obstacle_cost={obstacle_cost!r}); s, g = b.endpoints(c.shape);"
-        "t2 = time.perf_counter(); find_path(c, np.add(s, .5), np.add(g, .5), dx=1.0); t3 = time.perf_counter();"
-        "print(f'import {t1-t0:.2f} s, first find_path {t3-t2:.2f} s')"
-    )
-    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-    out = subprocess.run([sys.executable, "-c", code], cwd=root, capture_output=True, text=True, check=True)
-    print(f"fresh process, {SHAPES[size]}: {out.stdout.strip()}")
+    t0 = time.perf_counter()
+    from windplan.planning import find_path
+
+    t1 = time.perf_counter()
+    cost = bench_field(SHAPES[size], obstacle_cost=obstacle_cost)
+    s, g = endpoints(cost.shape)
+    t2 = time.perf_counter()
+    find_path(cost, np.add(s, 0.5), np.add(g, 0.5), dx=1.0)
+    t3 = time.perf_counter()
+    print(f"fresh process, {SHAPES[size]}: import {t1 - t0:.2f} s, first find_path {t3 - t2:.2f} s")
 
 
 def main() -> None:
@@ -90,8 +90,12 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=1, help="best of this many runs per method")
     ap.add_argument("--obstacle-cost", type=float, default=np.inf)
     ap.add_argument("--method", default="auto", choices=["auto", "bucket", "astar"])
-    ap.add_argument("--first-call", action="store_true")
+    ap.add_argument("--first-call", action="store_true", help="also time a fresh process's first call")
+    ap.add_argument("--child", type=int, help=argparse.SUPPRESS)  # the fresh process itself
     args = ap.parse_args()
+    if args.child is not None:
+        first_call(args.child, args.obstacle_cost)
+        return
 
     # warm the numba functions (compile or load the cache) outside the timings
     warm = bench_field((16, 16, 8))
@@ -114,7 +118,8 @@ def main() -> None:
         )
     if args.first_call:
         for size in args.sizes:
-            first_call(size, args.obstacle_cost)
+            cmd = [sys.executable, os.path.abspath(__file__), "--child", str(size), "--obstacle-cost", str(args.obstacle_cost)]
+            print(subprocess.run(cmd, capture_output=True, text=True, check=True).stdout.strip())
 
 
 if __name__ == "__main__":
