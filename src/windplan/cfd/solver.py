@@ -1,0 +1,289 @@
+"""The engine-neutral interface of the CFD stage: :class:`Solver`, :class:`FlowResult`, :func:`make_solver`.
+
+Every engine solves in the *model frame* (the scene rotated so the wind enters at ``x = 0``
+along ``+x``, :func:`windplan.geometry.rotation.to_model_frame`) and hands back fields in the
+*world frame* of the input scene (:func:`windplan.geometry.rotation.fields_to_world`).
+
+Solid cells are masked with **0** in every channel of :attr:`FlowResult.fields`: the no-slip
+value of velocity and TKE, and a value a training loss can digest (NaN would poison it).
+Use :attr:`FlowResult.solid` to tell them apart from fluid cells at rest. Values the engines
+keep on boundary nodes are never physical and never reach the output.
+
+An unstable run does not raise: it returns a :class:`FlowResult` whose ``diagnostics.stable``
+is False with the reason, and whose fields are all NaN so that nothing downstream can use them
+by accident. Callers must reject such results (``result.stable``).
+"""
+
+from __future__ import annotations
+
+import importlib.util
+from dataclasses import asdict, dataclass, field
+from typing import Any, Protocol, runtime_checkable
+
+import numpy as np
+
+from windplan.cfd.errors import CfdError, EngineUnavailableError
+from windplan.cfd.inflow import Inflow
+from windplan.cfd.schedule import Schedule
+from windplan.cfd.units import LatticeUnits
+from windplan.conventions import FIELD_CHANNELS
+from windplan.geometry.rotation import fields_to_world, to_model_frame
+from windplan.geometry.scene import Scene
+
+CFD_INSTALL_HINT = 'pip install -e ".[cfd]"'
+XLB_INSTALL_HINT = "pip install xlb==0.3.1 warp-lang==1.10.1 jax==0.10.1 jaxlib==0.10.1"
+
+
+@dataclass
+class Diagnostics:
+    """What happened in one simulation.
+
+    Attributes
+    ----------
+    engine
+        Engine name (``lbmpy``...).
+    steps
+        Time steps actually run (fewer than scheduled when the run went unstable).
+    wall_time_s
+        Wall-clock time of the time stepping [s], averaging and checks included, set-up excluded.
+    setup_time_s
+        Wall-clock time of kernel loading/compilation and boundary set-up [s].
+    mlups
+        Million lattice-cell updates per second of wall time (all cells of the grid).
+    stable
+        False when an instability was detected.
+    reason
+        ``"stable"`` or why the run was rejected.
+    density_min, density_max
+        Extreme lattice densities over fluid cells seen at the checks.
+    peak_lattice_velocity
+        Largest lattice speed |u| [cells/step] over fluid cells seen at the checks.
+    samples
+        Number of samples in the time averages.
+    units
+        :meth:`LatticeUnits.summary` of the run.
+    density_history
+        ``(step, mean fluid density)`` at every check: the density drift.
+    extra
+        Engine-specific details (options, kernel target, thread count...).
+    """
+
+    engine: str
+    steps: int = 0
+    wall_time_s: float = 0.0
+    setup_time_s: float = 0.0
+    mlups: float = 0.0
+    stable: bool = True
+    reason: str = "stable"
+    density_min: float = 1.0
+    density_max: float = 1.0
+    peak_lattice_velocity: float = 0.0
+    samples: int = 0
+    units: dict[str, float] = field(default_factory=dict)
+    density_history: list[tuple[int, float]] = field(default_factory=list)
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def verdict(self) -> str:
+        """``"stable"`` or ``"unstable: <reason>"``."""
+        return "stable" if self.stable else f"unstable: {self.reason}"
+
+    @property
+    def density_drift(self) -> float:
+        """Change of the mean fluid density between the first and the last check."""
+        if len(self.density_history) < 2:
+            return 0.0
+        return float(self.density_history[-1][1] - self.density_history[0][1])
+
+    def as_dict(self) -> dict[str, Any]:
+        """Plain data for logs and JSON."""
+        out = asdict(self)
+        out["verdict"] = self.verdict
+        out["density_drift"] = self.density_drift
+        return out
+
+
+@dataclass
+class FlowResult:
+    """Time-averaged flow over a scene, in the world frame of that scene.
+
+    Attributes
+    ----------
+    fields
+        float32 ``(4, nx, ny, nz)`` in the order of :data:`windplan.conventions.FIELD_CHANNELS`:
+        mean u, v, w [m/s, world frame] and TKE k [m^2/s^2]. 0 in solid cells; all NaN when
+        the run was unstable.
+    scene
+        The (world-frame) scene the flow was computed over.
+    inflow
+        The incident wind.
+    schedule
+        The schedule that was asked for.
+    diagnostics
+        Steps, timing, stability verdict and lattice statistics.
+    """
+
+    fields: np.ndarray
+    scene: Scene
+    inflow: Inflow
+    schedule: Schedule
+    diagnostics: Diagnostics
+
+    @property
+    def stable(self) -> bool:
+        return self.diagnostics.stable
+
+    @property
+    def solid(self) -> np.ndarray:
+        """Boolean ``(nx, ny, nz)``: the masked building cells."""
+        return self.scene.occupancy
+
+    def channel(self, name: str) -> np.ndarray:
+        """One channel (``u``, ``v``, ``w`` or ``k``), shape ``(nx, ny, nz)``."""
+        try:
+            return self.fields[FIELD_CHANNELS.index(name)]
+        except ValueError:
+            raise CfdError(f"unknown channel {name!r}; channels are {FIELD_CHANNELS}") from None
+
+    @property
+    def u(self) -> np.ndarray:
+        return self.fields[0]
+
+    @property
+    def v(self) -> np.ndarray:
+        return self.fields[1]
+
+    @property
+    def w(self) -> np.ndarray:
+        return self.fields[2]
+
+    @property
+    def k(self) -> np.ndarray:
+        return self.fields[3]
+
+
+@runtime_checkable
+class Solver(Protocol):
+    """A Lattice-Boltzmann engine: scene + wind + schedule -> time-averaged flow."""
+
+    name: str
+
+    def solve(self, scene: Scene, inflow: Inflow, schedule: Schedule, seed: int = 0) -> FlowResult:
+        """Simulate the wind ``inflow`` over ``scene`` (world frame) following ``schedule``.
+
+        ``seed`` fixes the small random perturbation of the initial field. Bad inputs raise
+        :class:`~windplan.cfd.errors.CfdError`; instability never raises (see the module doc).
+        """
+        ...
+
+
+# --- helpers shared by the engines ---------------------------------------------------------
+def model_scene_for(scene: Scene, inflow: Inflow) -> Scene:
+    """The scene in the model frame of ``inflow`` (the wind enters at ``x = 0`` along ``+x``)."""
+    if not isinstance(scene, Scene):
+        raise CfdError(f"scene must be a windplan.geometry.Scene, got {type(scene).__name__}")
+    if not isinstance(inflow, Inflow):
+        raise CfdError(f"inflow must be a windplan.cfd.Inflow, got {type(inflow).__name__}")
+    return to_model_frame(scene, inflow.wind_from_deg)
+
+
+def check_model_domain(model_scene: Scene, buffer_cells: int, inlet_clearance: int = 1, min_free_cells: int = 4) -> None:
+    """Refuse model-frame geometry the inlet and outlet treatments cannot handle.
+
+    Raises :class:`CfdError` when the grid has fewer than ``buffer_cells + min_free_cells``
+    cells along x, when a building lies in the outlet buffer (the last ``buffer_cells``
+    planes), or when a building touches the first ``inlet_clearance`` planes at the inlet.
+    """
+    nx = model_scene.shape[0]
+    occ = model_scene.occupancy
+    rotated = f" (after rotating for the wind, {model_scene.rotation_deg:g} deg)" if model_scene.rotation_deg else ""
+    if nx < buffer_cells + min_free_cells:
+        raise CfdError(
+            f"grid of {nx} cells along the wind{rotated} is too small for an outlet buffer of {buffer_cells} cells "
+            f"plus {min_free_cells} free cells; enlarge the domain or reduce buffer_cells")
+    if buffer_cells > 0 and occ[nx - buffer_cells:].any():
+        first = nx - buffer_cells + int(np.argmax(occ[nx - buffer_cells:].any(axis=(1, 2))))
+        raise CfdError(
+            f"buildings reach into the outlet buffer zone{rotated}: cells at x index {first} >= {nx - buffer_cells}; "
+            f"pad the domain downstream by at least {nx - first} cells or reduce buffer_cells")
+    if inlet_clearance > 0 and occ[:inlet_clearance].any():
+        frac = float(occ[0].mean())
+        raise CfdError(
+            f"buildings block the inlet plane{rotated}: solid cells within {inlet_clearance} cell(s) of x = 0 "
+            f"({frac:.1%} of the x = 0 plane); pad the domain upstream")
+
+
+def world_result(
+    model_scene: Scene, world_scene: Scene, mean_velocity: np.ndarray, tke: np.ndarray, units: LatticeUnits,
+) -> np.ndarray:
+    """Model-frame lattice averages -> world-frame SI fields ``(4, nx, ny, nz)`` float32, solids 0.
+
+    ``mean_velocity`` is ``(3, nx, ny, nz)`` and ``tke`` ``(nx, ny, nz)``, both in lattice units
+    on the model grid.
+    """
+    fields = np.empty((4, *model_scene.shape), dtype=np.float32)
+    fields[:3] = units.velocity_to_physical(mean_velocity)
+    fields[3] = units.tke_to_physical(tke)
+    fields[:, model_scene.occupancy] = 0.0
+    world = fields_to_world(fields, model_scene)
+    # Interpolating rotated fields blends solid zeros into fluid cells and back: re-mask on the world grid.
+    world[:, world_scene.occupancy] = 0.0
+    world[3] = np.maximum(world[3], 0.0)
+    return world
+
+
+def unstable_fields(scene: Scene) -> np.ndarray:
+    """All-NaN ``(4, nx, ny, nz)`` float32 fields for a rejected run."""
+    return np.full((4, *scene.shape), np.nan, dtype=np.float32)
+
+
+def still_air_result(scene: Scene, inflow: Inflow, schedule: Schedule, engine: str, units: LatticeUnits) -> FlowResult:
+    """Exact still-air solution (zero flow) without time stepping."""
+    diag = Diagnostics(engine=engine, stable=True, reason="stable", units=units.summary(),
+                       extra={"still_air": "incident speed 0 m/s: exact zero fields, no time steps"})
+    return FlowResult(np.zeros((4, *scene.shape), dtype=np.float32), scene, inflow, schedule, diag)
+
+
+# --- engine selection --------------------------------------------------------------------------
+ENGINES: tuple[str, ...] = ("lbmpy", "xlb")
+
+
+def _require(modules: tuple[str, ...], engine: str, hint: str) -> None:
+    missing = [m for m in modules if importlib.util.find_spec(m) is None]
+    if missing:
+        raise EngineUnavailableError(
+            f"the {engine} engine needs {', '.join(missing)}, which is not installed: run `{hint}`")
+
+
+def make_solver(engine: str = "lbmpy", **options: Any) -> Solver:
+    """The CFD engine named ``engine``, configured with engine-specific ``options``.
+
+    Parameters
+    ----------
+    engine
+        ``"lbmpy"`` (CPU, :class:`windplan.cfd.lbmpy_engine.LbmpySolver`) or ``"xlb"`` (the paper's
+        GPU solver).
+    options
+        Keyword options of the engine's constructor.
+
+    Raises
+    ------
+    CfdError
+        Unknown engine.
+    EngineUnavailableError
+        The engine's optional dependencies are missing; the message gives the install command.
+    """
+    name = str(engine).strip().lower()
+    if name == "lbmpy":
+        _require(("lbmpy", "pystencils"), "lbmpy", CFD_INSTALL_HINT)
+        from windplan.cfd.lbmpy_engine import LbmpySolver
+
+        return LbmpySolver(**options)
+    if name == "xlb":
+        _require(("xlb", "warp", "jax"), "xlb", XLB_INSTALL_HINT)
+        if importlib.util.find_spec("windplan.cfd.xlb_engine") is None:
+            raise EngineUnavailableError("the xlb engine is not part of this windplan version yet (issue 3)")
+        from windplan.cfd.xlb_engine import XlbSolver  # type: ignore[import-not-found]
+
+        return XlbSolver(**options)
+    raise CfdError(f"unknown CFD engine {engine!r}; choose one of {ENGINES}")

@@ -1,0 +1,137 @@
+"""The lbmpy engine on tiny grids: still air, channel, box wake, rotation, instability, bad inputs."""
+
+from __future__ import annotations
+
+import importlib.util
+
+import numpy as np
+import pytest
+
+from windplan.cfd import CfdError, EngineUnavailableError, FlowResult, Inflow, Schedule, Solver, make_solver
+from windplan.conventions import FIELD_CHANNELS
+from windplan.geometry import Scene
+
+pytest.importorskip("lbmpy")
+
+
+def test_solver_satisfies_the_protocol(solver):
+    assert isinstance(solver, Solver) and solver.name == "lbmpy"
+
+
+def test_still_air_stays_still(solver, box_scene, test_schedule):
+    res = solver.solve(box_scene, Inflow(0.0), test_schedule)
+    assert res.stable and res.fields.shape == (len(FIELD_CHANNELS), *box_scene.shape)
+    assert np.all(res.fields == 0.0) and not np.isnan(res.fields).any()
+
+
+def test_channel_keeps_the_inlet_profile(empty_result: FlowResult, empty_scene):
+    d = empty_result.diagnostics
+    assert empty_result.stable, d.reason
+    assert d.samples == Schedule.preset("test").n_samples and d.steps == 400
+    assert 0.97 < d.density_min <= d.density_max < 1.03
+    z = empty_scene.axis_centres(2)
+    inlet = empty_result.inflow.velocity(z)
+    u = empty_result.u[4:24].mean(axis=(0, 1))
+    # Above the first cells (where the no-slip floor grows its own boundary layer) the log law survives.
+    assert np.allclose(u[3:], inlet[3:], rtol=0.15), (u, inlet)
+    assert np.abs(empty_result.v).mean() < 0.05 * inlet.max()
+    assert np.all(empty_result.k >= 0.0)
+
+
+def test_box_makes_a_wake_and_a_roof_speed_up(box_result: FlowResult, empty_result: FlowResult):
+    assert box_result.stable, box_result.diagnostics.reason
+    solid = box_result.solid
+    assert np.all(box_result.fields[:, solid] == 0.0)
+    # Near-floor centre line right behind the block (x = 14..17) against the empty channel.
+    wake = box_result.u[14:18, 7:9, 1:4].mean()
+    free = empty_result.u[14:18, 7:9, 1:4].mean()
+    assert wake < 0.3 * free, (wake, free)
+    # Above the roof's separated layer (z index 8..10, roof top at 6) the flow is faster than in the empty channel.
+    roof = box_result.u[10:14, 7:9, 8:11].mean()
+    assert roof > 1.05 * empty_result.u[10:14, 7:9, 8:11].mean()
+    assert box_result.k[14:20, 6:10, :8].mean() > empty_result.k[14:20, 6:10, :8].mean()
+
+
+def test_rotated_wind_comes_back_in_the_world_frame(solver, test_schedule):
+    occ = np.zeros((24, 24, 12), dtype=bool)
+    occ[10:14, 10:14, :4] = True
+    scene = Scene(occ, dx=4.0)
+    # Wind from the south (180) blows towards +y (north) in the world frame.
+    res = solver.solve(scene, Inflow(5.0, wind_from_deg=180.0), test_schedule)
+    assert res.stable, res.diagnostics.reason
+    upper = (slice(None), slice(None), slice(6, 12))
+    assert res.v[upper].mean() > 3.0
+    assert abs(res.u[upper].mean()) < 0.1 * res.v[upper].mean()
+    assert np.all(res.fields[:, occ] == 0.0)
+    # The block's wake lies north of it (+y), not east.
+    behind = res.v[11:13, 15:18, 1:3].mean()
+    beside = res.v[15:18, 11:13, 1:3].mean()
+    assert behind < 0.5 * beside
+
+
+def test_injected_instability_is_detected_with_its_reason(box_scene):
+    from windplan.cfd.lbmpy_engine import LbmpySolver
+
+    # No LES at tau - 0.5 ~ 1e-7 and a fast inlet: the run blows up and must say so, not raise.
+    unstable = LbmpySolver(threads=1, smagorinsky=0.0)
+    res = unstable.solve(box_scene, Inflow(5.0, lattice_speed_top=0.2), Schedule(2000, 1000, 10, check_every=50))
+    d = res.diagnostics
+    assert not res.stable and d.verdict.startswith("unstable: ")
+    assert ("NaN" in d.reason) or ("peak lattice velocity" in d.reason) or ("density" in d.reason)
+    assert d.steps < 2000 and np.isnan(res.fields).all()
+
+
+def test_too_fast_inlet_is_rejected_at_the_first_check(solver, box_scene):
+    res = solver.solve(box_scene, Inflow(5.0, lattice_speed_top=0.45), Schedule(200, 100, 10, check_every=20))
+    assert not res.stable
+    assert "peak lattice velocity" in res.diagnostics.reason or "NaN" in res.diagnostics.reason
+
+
+def test_seed_is_reproducible(solver, box_scene):
+    sched = Schedule(60, 30, 10, check_every=30)
+    a = solver.solve(box_scene, Inflow(4.0), sched, seed=3)
+    b = solver.solve(box_scene, Inflow(4.0), sched, seed=3)
+    c = solver.solve(box_scene, Inflow(4.0), sched, seed=4)
+    assert np.array_equal(a.fields, b.fields) and not np.array_equal(a.fields, c.fields)
+
+
+def test_blocked_inlet_raises(solver, test_schedule):
+    occ = np.zeros((32, 16, 16), dtype=bool)
+    occ[0:3, :, :8] = True
+    with pytest.raises(CfdError, match="inlet"):
+        solver.solve(Scene(occ, dx=4.0), Inflow(5.0), test_schedule)
+
+
+def test_building_in_the_buffer_raises(solver, test_schedule):
+    occ = np.zeros((32, 16, 16), dtype=bool)
+    occ[29:31, 6:10, :4] = True
+    with pytest.raises(CfdError, match="buffer"):
+        solver.solve(Scene(occ, dx=4.0), Inflow(5.0), test_schedule)
+
+
+def test_grid_too_small_for_the_buffer_raises(solver, test_schedule):
+    with pytest.raises(CfdError, match="too small"):
+        solver.solve(Scene(np.zeros((6, 16, 16), dtype=bool), dx=4.0), Inflow(5.0), test_schedule)
+
+
+def test_bad_options_raise():
+    from windplan.cfd.lbmpy_engine import LbmpySolver
+
+    with pytest.raises(CfdError, match="sides"):
+        LbmpySolver(sides="open")
+    with pytest.raises(CfdError, match="outlet"):
+        LbmpySolver(outlet="none")
+    with pytest.raises(CfdError, match="smagorinsky"):
+        LbmpySolver(smagorinsky=-0.1)
+
+
+def test_factory(solver):
+    assert make_solver("lbmpy", threads=1).name == "lbmpy"
+    with pytest.raises(CfdError, match="unknown CFD engine"):
+        make_solver("openfoam")
+
+
+@pytest.mark.skipif(importlib.util.find_spec("xlb") is not None, reason="xlb is installed")
+def test_missing_xlb_gives_the_install_hint():
+    with pytest.raises(EngineUnavailableError, match=r"pip install xlb==0\.3\.1 warp-lang==1\.10\.1"):
+        make_solver("xlb")
