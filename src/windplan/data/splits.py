@@ -1,0 +1,83 @@
+"""Dataset splits grouped by geometry, so no building layout is seen in training and evaluation."""
+
+from __future__ import annotations
+
+from collections import Counter
+from collections.abc import Mapping, Sequence
+
+import numpy as np
+
+from windplan.data.errors import DataError
+
+SPLITS: tuple[str, str, str] = ("train", "val", "test")
+
+
+def _target(size: float | int, total: int, name: str) -> int:
+    """A split size as a number of samples: a fraction in [0, 1) of ``total``, or a count >= 1."""
+    if isinstance(size, bool) or size < 0:
+        raise DataError(f"split size {name}={size!r} must be a fraction in [0, 1) or a sample count >= 1")
+    if size < 1:
+        return int(round(float(size) * total))
+    if float(size) != int(size):
+        raise DataError(f"split size {name}={size!r} above 1 must be a whole number of samples")
+    return int(size)
+
+
+def split_by_geometry(
+    geometry_ids: Sequence[str], val: float | int = 0.1, test: float | int = 0.1, seed: int = 0,
+) -> dict[str, list[int]]:
+    """Assign whole geometries to train / val / test; return the sample indices of each split.
+
+    Parameters
+    ----------
+    geometry_ids
+        The ``geometry_id`` of each sample.
+    val, test
+        Size of the validation and test splits: a fraction of the samples in [0, 1) or a
+        number of samples (the paper's 256 and 64). Splits are filled with whole geometries
+        in a seeded random order, test first, stopping at the count closest to the target;
+        a non-zero target gets at least one geometry, and at least one stays for
+        training. The rest is the training split.
+    seed
+        Seed of the geometry order; the same ids and seed always give the same split.
+
+    Raises
+    ------
+    DataError
+        If the training split, or a split asked for with a non-zero size, ends up empty.
+    """
+    counts = Counter(geometry_ids)
+    order = sorted(counts)
+    rng = np.random.default_rng(seed)
+    order = [order[i] for i in rng.permutation(len(order))]
+    total = len(geometry_ids)
+    assigned: dict[str, str] = {}
+    pos = 0
+    for name, size in (("test", test), ("val", val)):
+        want = _target(size, total, name)
+        have = 0
+        # The last geometry in the order always stays for training.
+        while want > 0 and pos < len(order) - 1:
+            n = counts[order[pos]]
+            if have > 0 and abs(have + n - want) >= abs(have - want):
+                break
+            assigned[order[pos]] = name
+            have += n
+            pos += 1
+        if want > 0 and have == 0:
+            raise DataError(f"split {name!r} is empty: {len(order)} geometries are not enough for "
+                            f"train, val and test ({name}={size!r}); add geometries or set {name}=0")
+    for gid in order[pos:]:
+        assigned[gid] = "train"
+    out: dict[str, list[int]] = {name: [] for name in SPLITS}
+    for i, gid in enumerate(geometry_ids):
+        out[assigned[gid]].append(i)
+    if not out["train"]:
+        raise DataError(f"split 'train' is empty: all {len(order)} geometries went to val/test "
+                        f"(val={val!r}, test={test!r}); make val and test smaller")
+    return out
+
+
+def geometries_of(geometry_ids: Sequence[str], split: Mapping[str, Sequence[int]]) -> dict[str, set[str]]:
+    """The set of geometry ids in each split (for leakage checks and logs)."""
+    return {name: {geometry_ids[i] for i in idx} for name, idx in split.items()}

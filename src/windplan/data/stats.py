@@ -1,0 +1,115 @@
+"""Normalisation statistics of the surrogate, computed on the training split only.
+
+They travel inside every checkpoint as plain floats and lists (so that
+``torch.load(..., weights_only=True)`` can read them) and the network sees only
+normalised values:
+
+    sdf_n = sdf / sdf_scale,   height_n = z / height_scale,   speed_n = speed / speed_scale,
+    target_n[c] = (target[c] - mean[c]) / std[c]              (c in u, v, w, k)
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Mapping
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+
+from windplan.conventions import FIELD_CHANNELS
+from windplan.data.errors import DataError
+
+
+@dataclass(frozen=True)
+class NormStats:
+    """Per-channel target statistics and input scales.
+
+    Attributes
+    ----------
+    mean, std
+        Per-channel mean and standard deviation of the targets over fluid cells, in the
+        units of :data:`~windplan.conventions.UNITS` (m/s for u, v, w; m^2/s^2 for k).
+    sdf_scale
+        Standard deviation of the signed distance over fluid cells [m].
+    height_scale
+        Height of the training grid [m] (nz * dx).
+    speed_scale
+        Largest incident speed of the training split [m/s] (the conditioning is speed / it).
+    speed_min, speed_max
+        Range of incident speeds seen in training [m/s]; predictions outside it extrapolate.
+    n_samples
+        How many training samples the statistics were computed from.
+    channels
+        Names of the target channels, in order.
+    """
+
+    mean: list[float]
+    std: list[float]
+    sdf_scale: float
+    height_scale: float
+    speed_scale: float
+    speed_min: float
+    speed_max: float
+    n_samples: int
+    channels: list[str] = field(default_factory=lambda: list(FIELD_CHANNELS))
+
+    def as_dict(self) -> dict[str, Any]:
+        """Plain data (floats, ints, lists of them, strings) for a checkpoint."""
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, values: Mapping[str, Any]) -> NormStats:
+        """Inverse of :meth:`as_dict`; raises :class:`DataError` naming a missing or bad entry."""
+        try:
+            out = cls(mean=[float(v) for v in values["mean"]], std=[float(v) for v in values["std"]],
+                      sdf_scale=float(values["sdf_scale"]), height_scale=float(values["height_scale"]),
+                      speed_scale=float(values["speed_scale"]), speed_min=float(values["speed_min"]),
+                      speed_max=float(values["speed_max"]), n_samples=int(values["n_samples"]),
+                      channels=[str(c) for c in values["channels"]])
+        except (KeyError, TypeError, ValueError) as exc:
+            raise DataError(f"normalisation statistics are incomplete or malformed: {exc!r}") from None
+        if len(out.mean) != len(out.channels) or len(out.std) != len(out.channels):
+            raise DataError(f"normalisation statistics have {len(out.mean)} means and {len(out.std)} stds "
+                            f"for {len(out.channels)} channels")
+        if min(out.std) <= 0 or min(out.sdf_scale, out.height_scale, out.speed_scale) <= 0:
+            raise DataError(f"normalisation scales must be positive: {out}")
+        return out
+
+
+def compute_stats(samples: Iterable[tuple[np.ndarray, np.ndarray, np.ndarray, float]], dx: float) -> NormStats:
+    """Statistics of model-frame samples ``(sdf, fields, fluid, speed)``, accumulated in float64.
+
+    ``sdf`` and ``fluid`` are ``(nx, ny, nz)``, ``fields`` ``(4, nx, ny, nz)``, ``speed`` [m/s].
+    A channel that is constant over the fluid cells (e.g. all speeds 0) gets std 1, so that
+    normalising never divides by zero.
+    """
+    n = 0
+    cells = 0
+    s1 = np.zeros(len(FIELD_CHANNELS))
+    s2 = np.zeros(len(FIELD_CHANNELS))
+    sdf1 = sdf2 = 0.0
+    speeds: list[float] = []
+    height = 0.0
+    for sdf, fields, fluid, speed in samples:
+        vals = fields[:, fluid].astype(np.float64)
+        d = sdf[fluid].astype(np.float64)
+        cells += vals.shape[1]
+        s1 += vals.sum(axis=1)
+        s2 += np.square(vals).sum(axis=1)
+        sdf1 += d.sum()
+        sdf2 += np.square(d).sum()
+        speeds.append(float(speed))
+        height = max(height, sdf.shape[2] * dx)
+        n += 1
+    if n == 0 or cells == 0:
+        raise DataError("cannot compute normalisation statistics: the training split has no fluid cells")
+    mean = s1 / cells
+    var = np.maximum(s2 / cells - mean**2, 0.0)
+    std = np.where(var > 1e-12, np.sqrt(var), 1.0)
+    sdf_mean = sdf1 / cells
+    sdf_std = float(np.sqrt(max(sdf2 / cells - sdf_mean**2, 0.0)))
+    speed_max = max(speeds)
+    return NormStats(mean=[float(v) for v in mean], std=[float(v) for v in std],
+                     sdf_scale=sdf_std if sdf_std > 1e-6 else float(dx), height_scale=float(height),
+                     speed_scale=speed_max if speed_max > 0 else 1.0, speed_min=min(speeds),
+                     speed_max=speed_max, n_samples=n)

@@ -1,0 +1,159 @@
+import logging
+import pickle
+import shutil
+
+import h5py
+import numpy as np
+import pytest
+import torch
+
+from windplan.cfd.shards import ShardError, list_shards
+from windplan.data import DataError, NormStats, compute_stats, fit_grid, mirror_y, padded_shape, split_by_geometry
+from windplan.data.datamodule import ShardDataModule
+from windplan.data.dataset import read_model_frame
+from windplan.data.frames import fields_to_model
+from windplan.data.splits import geometries_of
+from windplan.geometry import Scene
+from windplan.geometry.rotation import fields_to_world, to_model_frame
+
+
+def test_geometry_split_has_no_leakage_and_is_deterministic():
+    ids = [f"g{g}" for g in range(20) for _ in range(5)]
+    a = split_by_geometry(ids, val=0.2, test=0.1, seed=3)
+    assert a == split_by_geometry(ids, val=0.2, test=0.1, seed=3)
+    assert a != split_by_geometry(ids, val=0.2, test=0.1, seed=4)
+    geoms = geometries_of(ids, a)
+    assert not (geoms["train"] & geoms["val"]) and not (geoms["train"] & geoms["test"]) and not (geoms["val"] & geoms["test"])
+    assert sorted(sum(a.values(), [])) == list(range(100))
+    assert (len(a["val"]), len(a["test"])) == (20, 10)
+
+
+def test_paper_counts_are_met_to_within_one_geometry():
+    rng = np.random.default_rng(0)
+    ids = [f"city{g}" for g in range(73) for _ in range(int(rng.integers(40, 53)))]
+    split = split_by_geometry(ids, val=256, test=64, seed=0)
+    assert abs(len(split["val"]) - 256) <= 26 and abs(len(split["test"]) - 64) <= 26
+    assert len(split["train"]) == len(ids) - len(split["val"]) - len(split["test"])
+
+
+def test_empty_splits_are_refused_clearly():
+    with pytest.raises(DataError, match="split 'val' is empty"):
+        split_by_geometry(["only"] * 4, val=0.25, test=0)
+    with pytest.raises(DataError, match="split 'val' is empty: 2 geometries"):
+        split_by_geometry(["a", "b"], val=0.5, test=0.5)
+
+
+def test_datamodule_serves_padded_model_frame_batches(shard_dir):
+    dm = ShardDataModule(shard_dir, multiple=16, val=2 / 12, test=2 / 12, batch_size=2)
+    dm.setup("fit")
+    assert dm.grid == (16, 16, 16) and dm.dx == 4.0
+    geoms = {name: {r.geometry_id for r in refs} for name, refs in dm.split.items()}
+    assert not (geoms["train"] & (geoms["val"] | geoms["test"])) and len(dm.split["train"]) == 8
+    batch = next(iter(dm.val_dataloader()))
+    assert batch["sdf"].shape == (2, 1, 16, 16, 16) and batch["fields"].shape == (2, 4, 16, 16, 16)
+    assert batch["fluid"].shape == (2, 1, 16, 16, 16) and batch["speed"].shape == (2,)
+    # Padding (z >= 8): SDF far, targets and mask 0.
+    assert (batch["fluid"][..., 8:] == 0).all() and (batch["fields"][..., 8:] == 0).all()
+    far = batch["sdf"][..., :8].amax(dim=(1, 2, 3, 4))
+    assert torch.equal(batch["sdf"][..., 8:].amin(dim=(1, 2, 3, 4)), far)
+    # Solid cells are masked and hold no flow.
+    solid = batch["sdf"][..., :8] < 0
+    assert solid.any() and (batch["fluid"][..., :8][solid] == 0).all()
+
+
+def test_statistics_come_from_the_training_split_only(shard_dir):
+    dm = ShardDataModule(shard_dir, multiple=8, val=2 / 12, test=2 / 12)
+    dm.setup("fit")
+    expected = compute_stats(((*read_model_frame(r), r.speed) for r in dm.split["train"]), dx=4.0)
+    assert dm.stats == expected and dm.stats.n_samples == 8
+    everything = compute_stats(((*read_model_frame(r), r.speed) for r in dm.refs), dx=4.0)
+    assert not np.allclose(everything.mean, expected.mean)
+    assert NormStats.from_dict(dm.stats.as_dict()) == dm.stats
+
+
+def test_mirror_is_exact(shard_dir):
+    dm = ShardDataModule(shard_dir, multiple=8)
+    dm.prepare_split()
+    sdf, fields, fluid = read_model_frame(dm.refs[0])
+    m_sdf, m_fields, m_fluid = mirror_y(sdf, fields, fluid)
+    np.testing.assert_array_equal(m_fields[1], -fields[1][:, ::-1])
+    for c in (0, 2, 3):
+        np.testing.assert_array_equal(m_fields[c], fields[c][:, ::-1])
+    back = mirror_y(m_sdf, m_fields, m_fluid)
+    for a, b in zip(back, (sdf, fields, fluid)):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_world_to_model_frame_inverts_the_cfd_stage_rotation():
+    rng = np.random.default_rng(1)
+    occ = np.zeros((12, 12, 4), dtype=bool)
+    occ[3:6, 7:9, :2] = True
+    world = Scene(occ, dx=4.0)
+    model = to_model_frame(world, 180.0)
+    model_fields = rng.normal(size=(4, 12, 12, 4)).astype(np.float32)
+    np.testing.assert_allclose(fields_to_model(fields_to_world(model_fields, model), world, 180.0), model_fields,
+                               atol=1e-5)
+
+
+def test_fit_grid_crops_keeping_inlet_ground_and_centre():
+    a = np.arange(1 * 10 * 12 * 6, dtype=np.float32).reshape(1, 10, 12, 6)
+    out = fit_grid(a, (8, 8, 8), fill=-1.0)
+    np.testing.assert_array_equal(out[:, :, :, :6], a[:, :8, 2:10, :])
+    assert (out[..., 6:] == -1).all()
+    assert padded_shape((10, 12, 6), 4) == (12, 12, 8)
+    with pytest.raises(DataError, match="multiples of 4"):
+        padded_shape((10, 12, 6), 4, target=(8, 8, 6))
+
+
+def _copy(shard_dir, tmp_path):
+    for p in list_shards(shard_dir):
+        shutil.copy(p, tmp_path / p.name)
+    return list_shards(tmp_path)
+
+
+def test_bad_shards_are_skipped_named_and_the_rest_still_load(shard_dir, tmp_path, caplog):
+    shards = _copy(shard_dir, tmp_path)
+    with h5py.File(shards[0], "a") as f:
+        del f["samples/g000-s00/k"]
+    with h5py.File(shards[1], "a") as f:
+        f["samples/g001-s01/u"][0, 0, 0] = np.nan
+    (tmp_path / "zz-truncated.h5").write_bytes(shards[2].read_bytes()[:500])
+    with caplog.at_level(logging.WARNING):
+        dm = ShardDataModule(tmp_path, multiple=8)
+        dm.prepare_split()
+    assert len(dm.refs) == 12 - 2 and len(dm.skipped) == 3
+    text = caplog.text
+    assert "'g000-s00'" in text and shards[0].name in text and "missing arrays ['k']" in text
+    assert "'g001-s01'" in text and shards[1].name in text and "u holds 1 NaN" in text
+    assert "zz-truncated.h5" in text
+
+
+def test_nan_without_the_finite_check_is_named_when_read(shard_dir, tmp_path):
+    shards = _copy(shard_dir, tmp_path)
+    with h5py.File(shards[0], "a") as f:
+        f["samples/g000-s01/w"][1, 1, 1] = np.inf
+    dm = ShardDataModule(tmp_path, multiple=8, val=0, test=0, check_finite=False, augment=False)
+    dm.prepare_split()
+    ds = dm.dataset("train")
+    idx = next(i for i, r in enumerate(ds.refs) if r.sample_id == "g000-s01")
+    with pytest.raises(ShardError, match=f"'g000-s01' in .*{shards[0].name}: w holds 1 NaN/Inf"):
+        ds[idx]
+
+
+def test_empty_directory_and_empty_split_are_clear_errors(shard_dir, tmp_path):
+    with pytest.raises(DataError, match="no usable samples"):
+        ShardDataModule(tmp_path, multiple=8).prepare_split()
+    dm = ShardDataModule(shard_dir, multiple=8, test=0)
+    with pytest.raises(DataError, match="split 'test' is empty"):
+        dm.test_dataloader()
+
+
+def test_dataset_pickles_without_open_handles_and_loads_in_workers(shard_dir):
+    dm = ShardDataModule(shard_dir, multiple=8, num_workers=2, batch_size=2)
+    dm.setup("fit")
+    ds = dm.dataset("train")
+    ds[0]  # opens a handle in this process
+    clone = pickle.loads(pickle.dumps(ds))
+    assert clone._handles._files == {}
+    labels = [lbl for batch in dm.train_dataloader() for lbl in batch["label"]]
+    assert sorted(labels) == sorted(r.label for r in dm.split["train"])
