@@ -16,3 +16,7 @@ speed: 5.0
 corridor: null
 start: null
 goal: null
+# Inflow log law (Richards & Hoxey) over a city: urban roughness, reference at 10 m.
+inflow:
+  z0: 0.5               # [m] roughness length
+  z_ref: 10.0           # [m] height where the profile equals `speed`

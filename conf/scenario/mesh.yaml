@@ -12,3 +12,6 @@ speed: 5.0
 corridor: null
 start: null
 goal: null
+inflow:
+  z0: 0.1
+  z_ref: 10.0

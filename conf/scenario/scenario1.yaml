@@ -13,3 +13,7 @@ corridor:
 # A straight line between these crosses both obstacles.
 start: [0.7, 2.0, 0.8]
 goal: [3.3, 1.0, 0.8]
+# Inflow log law (Richards & Hoxey) at model scale: smooth false floor, reference at 1 m.
+inflow:
+  z0: 0.002             # [m] roughness length
+  z_ref: 1.0            # [m] height where the profile equals `speed`

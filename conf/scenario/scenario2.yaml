@@ -12,3 +12,7 @@ corridor:
   hi: [3.5, 2.8, 1.2]
 start: [0.6, 2.4, 0.8]
 goal: [3.4, 2.4, 0.8]
+# Inflow log law (Richards & Hoxey) at model scale: smooth false floor, reference at 1 m.
+inflow:
+  z0: 0.002             # [m] roughness length
+  z_ref: 1.0            # [m] height where the profile equals `speed`

@@ -153,23 +153,26 @@ SCENES: dict[str, Callable[[float], Scene]] = {"scenario1": scenario1, "scenario
 """Built-in named scenes: name -> builder taking the grid spacing dx [m]."""
 
 
-def variant(name: str, seed: int, dx: float = 0.05) -> Scene:
+def variant(name: str, seed: int, dx: float = 0.05, extent: tuple[float, float, float] = TUNNEL_EXTENT) -> Scene:
     """A random variant of a built-in scene, for training data (the same ``seed`` gives the same scene).
 
     ``scenario1``: both obstacles shifted by up to 0.3 m in x and y, heights scaled by 0.8 to 1.1.
     ``scenario2``: the array shifted by up to 0.2 m, spacing 0.5 to 0.7 m, radius 0.12 to 0.18 m,
-    height 1.2 to 1.8 m. Every variant still fits the tunnel with 1 m of approach flow.
+    height 1.2 to 1.8 m. Every variant keeps 0.5 m of approach flow. A domain ``extent`` [m]
+    wider than the tunnel's 3 m centres the solids across it (a dataset grid of another shape).
     """
     rng = np.random.default_rng([int(seed), 7919])
-    offset = (float(rng.uniform(-0.3, 0.3)), float(rng.uniform(-0.3, 0.3)))
+    across = (float(extent[1]) - TUNNEL_EXTENT[1]) / 2
+    offset = (float(rng.uniform(-0.3, 0.3)), float(rng.uniform(-0.3, 0.3)) + across)
     if name == "scenario1":
         solids: dict[str, list] = {"boxes": scenario1_solids(offset, float(rng.uniform(0.8, 1.1)))}
     elif name == "scenario2":
-        solids = {"cylinders": scenario2_solids((offset[0] * 2 / 3, offset[1] * 2 / 3), float(rng.uniform(0.5, 0.7)),
+        solids = {"cylinders": scenario2_solids((offset[0] * 2 / 3, (offset[1] - across) * 2 / 3 + across),
+                                                float(rng.uniform(0.5, 0.7)),
                                                 float(rng.uniform(0.12, 0.18)), float(rng.uniform(1.2, 1.8)))}
     else:
         raise GeometryError(f"unknown built-in scene {name!r}; choose one of {sorted(SCENES)}")
-    scene = primitive_scene(f"{name}-v{seed}", dx, **solids)
+    scene = primitive_scene(f"{name}-v{seed}", dx, extent=extent, **solids)
     return scene.with_occupancy(scene.occupancy, source=dict(scene.source, variant_of=name, seed=int(seed)))
 
 

@@ -1,0 +1,16 @@
+# @package campaign
+# A two-geometry campaign on 32 x 16 x 16 grids, for tests and smoke runs.
+name: tiny
+out_dir: ${paths.output_dir}/campaign
+seed: 0
+per_geometry: 2
+speed_range: [1.0, 6.5]
+shard_size: 2
+part: 0
+parts: 1
+windtunnel:
+  scenes: [scenario1]
+  variants: 2
+  dx: 0.25
+  extent: [8.0, 4.0, 4.0]
+  inflow: {z0: 0.002, z_ref: 1.0}

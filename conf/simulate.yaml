@@ -1,0 +1,27 @@
+# Lattice-Boltzmann wind over a scene.
+#   one sample:  python simulate.py scenario=scenario1 speed=5.0
+#   a campaign:  python simulate.py campaign=dataset            (resumable; -m with submitit to scale out)
+defaults:
+  - _self_
+  - paths: default
+  - cfd/engine: lbmpy
+  - scenario: scenario1
+  - campaign: null
+
+speed: ${scenario.speed}                  # [m/s] at the inflow reference height (one-sample mode)
+wind_from_deg: ${scenario.wind_from_deg}  # [deg], meteorological
+seed: 0
+schedule:
+  preset: cpu             # paper (3e5 steps, averages every 2,000 from 1.5e5), cpu or test
+  flow_throughs: null     # or [total, average_start, average_every] in flow-through times
+flow_dtype: float32       # u, v, w, k in the shard: float32 or float16
+progress: true
+
+hydra:
+  run:
+    dir: ${paths.log_dir}/simulate/${now:%Y-%m-%d_%H-%M-%S}
+  sweep:
+    dir: ${paths.log_dir}/simulate-multirun/${now:%Y-%m-%d_%H-%M-%S}
+    subdir: ${hydra.job.num}
+  job:
+    chdir: false

@@ -1,0 +1,20 @@
+"""Lattice-Boltzmann wind:  python simulate.py scenario=scenario1  |  python simulate.py campaign=dataset"""
+
+import os
+from pathlib import Path
+
+import hydra
+from omegaconf import DictConfig
+
+os.environ.setdefault("WINDPLAN_ROOT", str(Path(__file__).resolve().parent))
+
+
+@hydra.main(version_base="1.3", config_path="conf", config_name="simulate")
+def main(cfg: DictConfig) -> None:
+    from windplan.tasks.simulate import run
+
+    run(cfg)
+
+
+if __name__ == "__main__":
+    main()

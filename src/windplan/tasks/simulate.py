@@ -1,0 +1,152 @@
+"""``python simulate.py``: Lattice-Boltzmann wind over one scene, or a resumable dataset campaign."""
+
+from __future__ import annotations
+
+import json
+import logging
+from collections.abc import Callable, Mapping
+from pathlib import Path
+from typing import Any
+
+from omegaconf import DictConfig, OmegaConf
+
+from windplan.cfd.campaign import plan_samples, run_campaign
+from windplan.cfd.errors import CfdError
+from windplan.cfd.inflow import Inflow
+from windplan.cfd.schedule import Schedule, flow_through_steps
+from windplan.cfd.shards import Sample, sample_attrs, write_shard
+from windplan.cfd.solver import Solver, make_solver
+from windplan.geometry import Scene
+from windplan.tasks.scenes import build_scene
+
+log = logging.getLogger(__name__)
+
+
+def make_schedule(spec: Mapping[str, Any], scene: Scene, inflow: Inflow) -> Schedule:
+    """A named preset, or ``flow_throughs = [total, average_start, average_every]`` for this scene and wind."""
+    throughs = spec.get("flow_throughs")
+    if throughs is None:
+        return Schedule.preset(spec.get("preset", "cpu"))
+    units = inflow.lattice_units(scene.dx, scene.extent[2])
+    per = flow_through_steps(scene.extent[0], inflow.speed, units)
+    return Schedule.from_flow_throughs(*throughs, steps_per_flow_through=per)
+
+
+def engine_version(name: str) -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version(name)
+    except PackageNotFoundError:
+        return "unknown"
+
+
+def solver_from(cfg: DictConfig) -> Solver:
+    engine = cfg.cfd.engine
+    return make_solver(engine.name, **OmegaConf.to_container(engine.options, resolve=True))
+
+
+def run(cfg: DictConfig) -> dict[str, Any]:
+    """Run one sample (``scenario``, ``speed``, ``wind_from_deg``) or, with ``campaign`` set, a campaign."""
+    out = Path(cfg.paths.output_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    solver = solver_from(cfg)
+    if cfg.get("campaign") is not None:
+        return _campaign(cfg, solver)
+    spec = OmegaConf.to_container(cfg.scenario, resolve=True)
+    scene = build_scene(spec)
+    inflow = Inflow(speed=cfg.speed, wind_from_deg=cfg.wind_from_deg, **spec.get("inflow", {}))
+    schedule = make_schedule(cfg.schedule, scene, inflow)
+    log.info("simulating %s: %s cells, %.2f m/s from %.0f deg, %d steps (%s)", scene.name,
+             "x".join(map(str, scene.shape)), inflow.speed, inflow.wind_from_deg, schedule.total_steps,
+             solver.name)
+    result = solver.solve(scene, inflow, schedule, seed=int(cfg.seed))
+    diag = result.diagnostics.as_dict()
+    (out / "diagnostics.json").write_text(json.dumps(diag, indent=2, default=str))
+    if not result.stable:
+        raise CfdError(f"the run went unstable ({result.diagnostics.reason}); nothing was written but "
+                       f"{out / 'diagnostics.json'}")
+    attrs = sample_attrs(speed=inflow.speed, wind_from_deg=inflow.wind_from_deg, dx=scene.dx,
+                         grid=list(scene.shape), origin=list(scene.origin), geometry_source=scene.source,
+                         geometry_id=scene.name, engine=solver.name, engine_version=engine_version(solver.name),
+                         schedule=schedule.summary(), seed=int(cfg.seed),
+                         wall_time_s=round(result.diagnostics.wall_time_s, 3), verdict="stable")
+    write_shard(out / "flow.h5", [Sample(scene.name, scene.sdf(), scene.occupancy, result.fields, attrs)],
+                flow_dtype=cfg.flow_dtype)
+    from windplan.cfd.plots import plot_flow_slices
+
+    plot_flow_slices(result.fields, scene, out / "flow.png",
+                     title=f"{scene.name}: {inflow.speed:g} m/s from {inflow.wind_from_deg:g}°, {solver.name}")
+    log.info("%s: %d steps at %.1f MLUPS, density drift %.4f; wrote %s", diag["verdict"], diag["steps"],
+             diag["mlups"], diag["density_drift"], out / "flow.h5")
+    return diag
+
+
+def campaign_geometries(campaign: Mapping[str, Any]) -> tuple[dict[str, Callable[[], Scene]], dict[str, float], dict[str, dict]]:
+    """Geometry id -> scene builder, the ids whose wind cannot turn, and each id's inflow options."""
+    builders: dict[str, Callable[[], Scene]] = {}
+    fixed: dict[str, float] = {}
+    inflows: dict[str, dict] = {}
+    osm = campaign.get("osm")
+    if osm:
+        from windplan.geometry.osm import load_buildings
+        from windplan.geometry.tiles import cut_tile, list_tiles
+
+        for file in osm["files"]:
+            buildings, report = load_buildings(file, storey_height=osm.get("storey_height", 3.0),
+                                               default_height=osm.get("default_height", 9.0))
+            tiles = list_tiles(buildings, osm["footprint"], extent=report.extent)[: osm["tiles_per_file"]]
+            for (x, y), _, _ in tiles:
+                gid = f"{Path(file).name.split('.')[0]}@{x:.0f},{y:.0f}"
+                builders[gid] = (lambda b=buildings, r=report, c=(x, y), g=gid:
+                                 cut_tile(b, r.crs, c, osm["footprint"], osm["dx"], osm["shape"], name=g, report=r))
+                inflows[gid] = dict(osm.get("inflow", {}))
+    tunnel = campaign.get("windtunnel")
+    if tunnel:
+        from windplan.geometry.windtunnel import variant
+
+        for name in tunnel["scenes"]:
+            for seed in range(tunnel["variants"]):
+                gid = f"{name}-v{seed}"
+                builders[gid] = lambda n=name, s=seed: variant(n, s, tunnel["dx"], tuple(tunnel["extent"]))
+                fixed[gid] = 270.0  # the fans blow along +x
+                inflows[gid] = dict(tunnel.get("inflow", {}))
+    if not builders:
+        raise CfdError("the campaign names no geometries (give osm and/or windtunnel)")
+    return builders, fixed, inflows
+
+
+def _campaign(cfg: DictConfig, solver: Solver) -> dict[str, Any]:
+    campaign = OmegaConf.to_container(cfg.campaign, resolve=True)
+    builders, fixed, inflows = campaign_geometries(campaign)
+    samples = plan_samples(list(builders), campaign["per_geometry"], campaign["seed"],
+                           tuple(campaign["speed_range"]), fixed_direction=fixed)
+    out_dir = Path(campaign["out_dir"])
+    schedule_spec = OmegaConf.to_container(cfg.schedule, resolve=True)
+    version = engine_version(solver.name)
+    total = {"accepted": 0, "rejected": 0, "already_done": 0, "already_rejected": 0, "planned": 0, "shards": []}
+    # Inflow options and schedules depend on the geometry: run one geometry kind at a time.
+    for kind_ids in _group_by_inflow(builders, inflows):
+        group = [s for s in samples if s.geometry_id in kind_ids]
+        first = builders[group[0].geometry_id]()
+        inflow = inflows[group[0].geometry_id]
+        schedule = make_schedule(schedule_spec, first, Inflow(speed=campaign["speed_range"][1], **inflow))
+        summary = run_campaign(group, lambda gid: builders[gid](), solver, schedule, out_dir, inflow_options=inflow,
+                               shard_size=campaign["shard_size"], flow_dtype=cfg.flow_dtype,
+                               part=campaign["part"], parts=campaign["parts"], progress=cfg.progress,
+                               engine_version=version)
+        for key in ("accepted", "rejected", "already_done", "already_rejected", "planned"):
+            total[key] += getattr(summary, key)
+        total["shards"] += summary.shards
+    log.info("campaign %s part %d/%d: %d accepted, %d rejected now; %d done and %d rejected before; shards in %s",
+             campaign["name"], campaign["part"], campaign["parts"], total["accepted"], total["rejected"],
+             total["already_done"], total["already_rejected"], out_dir)
+    (Path(cfg.paths.output_dir) / "campaign_summary.json").write_text(json.dumps(total, indent=2))
+    return total
+
+
+def _group_by_inflow(builders: Mapping[str, Any], inflows: Mapping[str, dict]) -> list[set[str]]:
+    groups: dict[str, set[str]] = {}
+    for gid in builders:
+        groups.setdefault(json.dumps(inflows[gid], sort_keys=True), set()).add(gid)
+    return list(groups.values())

@@ -1,0 +1,58 @@
+from pathlib import Path
+
+import pytest
+from hydra import compose, initialize_config_dir
+
+from windplan.cfd.errors import CfdError, EngineUnavailableError
+from windplan.cfd.shards import iter_samples, list_shards
+from windplan.tasks.simulate import run
+
+pytest.importorskip("lbmpy")
+CONF_DIR = Path(__file__).resolve().parents[2] / "conf"
+
+
+def _compose(overrides):
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        return compose(config_name="simulate", overrides=overrides)
+
+
+def test_one_sample_writes_a_shard_a_figure_and_diagnostics(tmp_path):
+    cfg = _compose(["scenario=scenario1", "scenario.dx=0.25", "schedule.preset=test", "speed=4.0",
+                    "cfd.engine.options.threads=1", f"paths.output_dir={tmp_path}"])
+    diag = run(cfg)
+    assert diag["verdict"] == "stable" and diag["steps"] == 400
+    (sample,) = iter_samples(tmp_path / "flow.h5")
+    assert sample.attrs["speed"] == 4.0 and sample.attrs["engine"] == "lbmpy" and sample.fields.shape == (4, 20, 12, 12)
+    assert sample.fields[0].max() > 3.0  # the wind blows
+    assert (tmp_path / "flow.png").stat().st_size > 10_000 and (tmp_path / "diagnostics.json").exists()
+
+
+def test_an_unstable_run_writes_no_shard(tmp_path):
+    cfg = _compose(["scenario=scenario1", "scenario.dx=0.25", "schedule.preset=test",
+                    "cfd.engine.options.threads=1", "+cfd.engine.options.max_lattice_velocity=0.001",
+                    f"paths.output_dir={tmp_path}"])
+    with pytest.raises(CfdError, match="unstable"):
+        run(cfg)
+    assert not (tmp_path / "flow.h5").exists() and (tmp_path / "diagnostics.json").exists()
+
+
+def test_a_tiny_campaign_runs_and_resumes(tmp_path):
+    overrides = ["campaign=tiny", "schedule.preset=test", "cfd.engine.options.threads=1", "progress=false",
+                 f"paths.output_dir={tmp_path}"]
+    first = run(_compose(overrides))
+    assert first["accepted"] == 4 and first["rejected"] == 0
+    again = run(_compose(overrides))
+    assert again["accepted"] == 0 and again["already_done"] == 4
+    samples = [s for shard in list_shards(tmp_path / "campaign") for s in iter_samples(shard)]
+    assert len(samples) == 4 and {s.attrs["wind_from_deg"] for s in samples} == {270.0}
+    assert {s.attrs["geometry_id"] for s in samples} == {"scenario1-v0", "scenario1-v1"}
+
+
+def test_engine_selection_errors(tmp_path):
+    with pytest.raises(CfdError, match="unknown CFD engine"):
+        run(_compose(["cfd/engine=lbmpy", "cfd.engine.name=openfoam", f"paths.output_dir={tmp_path}"]))
+    try:
+        import xlb  # noqa: F401
+    except ImportError:
+        with pytest.raises(EngineUnavailableError, match="pip install xlb"):
+            run(_compose(["cfd/engine=xlb", f"paths.output_dir={tmp_path}"]))
