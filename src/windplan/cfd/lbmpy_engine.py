@@ -147,9 +147,14 @@ _KERNEL_CACHE: dict[tuple[Any, ...], _Kernels] = {}
 _KERNEL_LOCK = threading.Lock()
 
 
-def _profile_is_set_by_the_engine(boundary_data: Any, **_: Any) -> None:
-    """Placeholder velocity callback of the inlet UBB: the engine fills the link velocities itself."""
-    raise RuntimeError("the windplan lbmpy engine fills inlet velocities directly")
+def _inlet_velocity_callback(boundary_data: Any, **_: Any) -> None:
+    """Velocity callback handed to lbmpy's UBB.
+
+    A callable velocity makes lbmpy store one velocity per link in the index list (fields
+    ``vel_0..2``); :class:`LbmpySimulation` fills those with the log law itself, so lbmpy's
+    boundary handling, which would call this, is never used.
+    """
+    raise RuntimeError("windplan fills the inlet link velocities itself; lbmpy's boundary handling is not used")
 
 
 def _build_kernels(sides: str, outlet: str, threads: int, vectorize: str, cache_dir: Path) -> _Kernels:
@@ -210,12 +215,15 @@ def _build_kernels(sides: str, outlet: str, threads: int, vectorize: str, cache_
         acc_main.append(ps.Assignment(sum_u.center(i), sum_u.center(i) + u64[i]))
         acc_main.append(ps.Assignment(sum_uu.center(i), sum_uu.center(i) + u64[i] * u64[i]))
     acc = ps.AssignmentCollection(acc_main, subexpressions=acc_eqs.all_assignments)
-    accumulate = ps.create_kernel(acc, kernel_config(False, ghost_layers=1,
-                                                     function_name="windplan_accumulate")).compile()
+    # fp64 sums of fp32 velocities: lanes sized for the fp64 registers (8 with AVX-512, 4 with AVX2).
+    acc_cfg = kernel_config(vectorize != "none", target=target, ghost_layers=1, function_name="windplan_accumulate")
+    if vectorize != "none":
+        acc_cfg.cpu.vectorize.lanes = 8 if vectorize == "avx512" else 4
+    accumulate = ps.create_kernel(acc, acc_cfg).compile()
 
     objects: dict[str, Any] = {
         "wall": NoSlip("wall"),
-        "inlet": UBB(_profile_is_set_by_the_engine, dim=3, data_type="float32", name="inlet"),
+        "inlet": UBB(_inlet_velocity_callback, dim=3, data_type="float32", name="inlet"),
         "top": FreeSlip(stencil, normal_direction=(0, 0, -1), name="top"),
         "outlet": FixedDensity(1.0, name="outlet") if outlet == "fixed_density"
         else SimpleExtrapolationOutflow((1, 0, 0), stencil, name="outlet"),
@@ -577,11 +585,18 @@ class LbmpySolver:
         """The compiled kernels of this configuration (compiled or loaded on first use)."""
         return load_kernels(self.sides, self.outlet, self.threads, self.vectorize, self.cache_dir)
 
-    def prepare(self, scene: Scene, inflow: Inflow, seed: int = 0) -> LbmpySimulation:
-        """Validate the inputs and set up a simulation in the model frame of ``inflow``."""
+    def model_scene(self, scene: Scene, inflow: Inflow) -> Scene:
+        """``scene`` rotated into the model frame of ``inflow``, checked against the inlet and the sponge."""
         model = model_scene_for(scene, inflow)
         check_model_domain(model, self.buffer_cells_for(model.shape[0]), int(self.inlet_clearance))
-        units = inflow.lattice_units(scene.dx, scene.extent[2])
+        return model
+
+    def prepare(self, scene: Scene, inflow: Inflow, seed: int = 0) -> LbmpySimulation:
+        """Validate the inputs and set up a simulation in the model frame of ``inflow`` (world-frame ``scene``)."""
+        return self._simulation(self.model_scene(scene, inflow), inflow, seed)
+
+    def _simulation(self, model: Scene, inflow: Inflow, seed: int) -> LbmpySimulation:
+        units = inflow.lattice_units(model.dx, model.extent[2])
         return LbmpySimulation(self.kernels(), model, inflow, units, self, int(seed))
 
     def solve(self, scene: Scene, inflow: Inflow, schedule: Schedule, seed: int = 0) -> FlowResult:
@@ -589,11 +604,11 @@ class LbmpySolver:
         if not isinstance(schedule, Schedule):
             raise CfdError(f"schedule must be a windplan.cfd.Schedule, got {type(schedule).__name__}")
         t_setup = time.perf_counter()
-        model = model_scene_for(scene, inflow)
-        check_model_domain(model, self.buffer_cells_for(model.shape[0]), int(self.inlet_clearance))
+        model = self.model_scene(scene, inflow)
         if inflow.still:
+            # The exact solution of still air is no flow; stepping it would only add round-off.
             return still_air_result(scene, inflow, schedule, self.name, inflow.lattice_units(scene.dx, scene.extent[2]))
-        sim = self.prepare(scene, inflow, seed)
+        sim = self._simulation(model, inflow, seed)
         setup = time.perf_counter() - t_setup
         diag = Diagnostics(engine=self.name, setup_time_s=setup, units=sim.units.summary())
         diag.extra = {"options": self.summary(), "vectorize": sim.kernels.vectorize, "threads": sim.kernels.threads,

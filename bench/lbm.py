@@ -1,0 +1,122 @@
+"""Throughput of the Lattice-Boltzmann engines, averaging overhead, and outlet density drift.
+
+    python bench/lbm.py                      # MLUPS at 64x32x32 and 128x64x48, averaging overhead
+    python bench/lbm.py --drift              # also: mean-density drift of the outlet treatments
+    python bench/lbm.py --threads 1 --repeats 9
+
+The CPU may be shared: every figure is the best and the median of ``--repeats`` timed blocks,
+and the averaging overhead is measured in alternating pairs (plain block, block with
+accumulation) so that load changes hit both sides alike. The load average is printed with
+the results. A time step includes the boundary kernels and the periodic copy.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import time
+
+import numpy as np
+
+from windplan.cfd import Inflow, Schedule
+from windplan.geometry import Scene
+
+
+def city_scene(shape: tuple[int, int, int], dx: float = 4.0) -> Scene:
+    """Two box buildings (7 and 11 cells tall) on an otherwise empty floor, clear of inlet and sponge."""
+    nx, ny, nz = shape
+    occ = np.zeros(shape, dtype=bool)
+    occ[nx // 4:nx // 4 + nx // 16, ny // 4:ny // 4 + ny // 8, :min(7, nz - 2)] = True
+    occ[nx // 2:nx // 2 + nx // 12, ny // 2:ny // 2 + ny // 6, :min(11, nz - 2)] = True
+    return Scene(occ, dx=dx, name=f"bench{nx}x{ny}x{nz}")
+
+
+def _timed(fn, *args) -> float:
+    t0 = time.perf_counter()
+    fn(*args)
+    return time.perf_counter() - t0
+
+
+def bench_lbmpy(shape: tuple[int, int, int], steps: int, repeats: int, threads: int, every: int) -> dict[str, float]:
+    from windplan.cfd.lbmpy_engine import LbmpySolver
+
+    solver = LbmpySolver(threads=threads)
+    t0 = time.perf_counter()
+    sim = solver.prepare(city_scene(shape), Inflow(5.0))
+    setup = time.perf_counter() - t0
+    sim.run(50)  # warm-up: page faults, OpenMP pool, caches
+    cells = float(np.prod(shape))
+
+    def with_averaging(n: int) -> None:
+        for _ in range(n // every):
+            sim.run(every)
+            sim.accumulate()
+
+    plain, averaged = [], []
+    for _ in range(repeats):
+        plain.append(_timed(sim.run, steps))
+        averaged.append(_timed(with_averaging, steps))
+    mlups = [cells * steps / t / 1e6 for t in plain]
+    ratios = [a / p for a, p in zip(averaged, plain)]
+    return {"setup_s": setup, "kernel_load_s": sim.kernels.compile_time_s, "best": max(mlups),
+            "median": statistics.median(mlups), "overhead_median": statistics.median(ratios) - 1.0,
+            "overhead_best": min(averaged) / min(plain) - 1.0, "vectorize": sim.kernels.vectorize}
+
+
+def bench_xlb(shape: tuple[int, int, int]) -> None:
+    # --- XLB slot -----------------------------------------------------------------------------
+    # To be filled when windplan.cfd.xlb_engine exists (another engineer's task): time the same
+    # city_scene with make_solver("xlb") under the same protocol. No numbers until then.
+    print(f"  XLB {shape[0]}x{shape[1]}x{shape[2]}: not measured (xlb engine not added yet)")
+
+
+def drift(shape: tuple[int, int, int], steps: int, threads: int) -> None:
+    """Mean fluid density over ``steps`` steps for the outlet treatments, at city scale (dx = 4 m, U = 5 m/s)."""
+    from windplan.cfd.lbmpy_engine import LbmpySolver
+
+    scene = city_scene(shape)
+    cases = [("fixed_density", None), ("fixed_density", 0), ("extrapolation", None), ("extrapolation", 0)]
+    schedule = Schedule(steps, steps, 1, check_every=max(1, steps // 10))
+    print(f"\nDensity drift, {shape[0]}x{shape[1]}x{shape[2]}, {steps} steps, two buildings, Smagorinsky C = 0.2")
+    print(f"  {'outlet':<14} {'sponge':>6} {'verdict':<9} {'rho_mean first -> last':>24} {'drift':>8} "
+          f"{'rho min..max':>16} {'peak u_lat':>10}")
+    for outlet, buffer in cases:
+        solver = LbmpySolver(threads=threads, outlet=outlet, buffer_cells=buffer)
+        res = solver.solve(scene, Inflow(5.0), schedule)
+        d = res.diagnostics
+        hist = d.density_history
+        sponge = solver.buffer_cells_for(shape[0])
+        print(f"  {outlet:<14} {sponge:>6} {'stable' if d.stable else 'UNSTABLE':<9} "
+              f"{hist[0][1]:>11.4f} -> {hist[-1][1]:<10.4f} {d.density_drift:>+8.4f} "
+              f"{d.density_min:>7.4f}..{d.density_max:<7.4f} {d.peak_lattice_velocity:>10.3f}")
+        if not d.stable:
+            print(f"    reason: {d.reason}")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--threads", type=int, default=2)
+    parser.add_argument("--steps", type=int, default=100, help="time steps per timed block")
+    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--every", type=int, default=10, help="steps between accumulations in the overhead test")
+    parser.add_argument("--drift", action="store_true", help="also measure the outlet density drift")
+    parser.add_argument("--drift-steps", type=int, default=5000)
+    args = parser.parse_args()
+
+    print(f"lbmpy engine, {args.threads} OpenMP thread(s), fp32 D3Q19 SRT + Smagorinsky; "
+          f"load average before: {os.getloadavg()[0]:.2f}")
+    for shape in [(64, 32, 32), (128, 64, 48)]:
+        r = bench_lbmpy(shape, args.steps, args.repeats, args.threads, args.every)
+        print(f"  lbmpy {shape[0]}x{shape[1]}x{shape[2]} [{r['vectorize']}]: best {r['best']:.1f} MLUPS, "
+              f"median {r['median']:.1f} MLUPS; averaging every {args.every} steps costs "
+              f"{100 * r['overhead_median']:+.1f} % (median of pairs), {100 * r['overhead_best']:+.1f} % (best vs best); "
+              f"set-up {r['setup_s']:.2f} s (kernel load {r['kernel_load_s']:.2f} s)")
+        bench_xlb(shape)
+    print(f"load average after: {os.getloadavg()[0]:.2f}")
+    if args.drift:
+        drift((64, 32, 32), args.drift_steps, args.threads)
+
+
+if __name__ == "__main__":
+    main()
