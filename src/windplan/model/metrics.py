@@ -1,0 +1,38 @@
+"""The paper's error metric: per-sample normalised L2 over fluid cells, in physical units."""
+
+from __future__ import annotations
+
+import torch
+
+#: Samples whose target norm is below this (still air: the CFD stage writes exact zeros at
+#: speed 0) have no defined relative error and are left out of the average.
+MIN_TARGET_NORM = 1e-6
+
+
+def normalised_l2(pred: torch.Tensor, target: torch.Tensor, fluid: torch.Tensor,
+                  channels: list[int] | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+    """Per-sample ``||target - pred||_2 / ||target||_2`` over the fluid cells of ``channels``.
+
+    Parameters
+    ----------
+    pred, target
+        ``(B, C, X, Y, Z)`` in physical units (u, v, w [m/s], k [m^2/s^2]).
+    fluid
+        ``(B, 1, X, Y, Z)`` 1 in fluid cells, 0 in solids and padding.
+    channels
+        Channel indices included in the norm (None: all of them, the paper's overall error,
+        which mixes m/s and m^2/s^2 as the paper's stacked output does).
+
+    Returns
+    -------
+    ``(nl2, valid)``, both ``(B,)``: the error of each sample (0 where not valid) and
+    whether its target norm exceeds :data:`MIN_TARGET_NORM`.
+    """
+    if channels is not None:
+        pred, target = pred[:, channels], target[:, channels]
+    diff = ((target - pred) * fluid).flatten(1)
+    ref = (target * fluid).flatten(1)
+    num = torch.linalg.vector_norm(diff.double(), dim=1)
+    den = torch.linalg.vector_norm(ref.double(), dim=1)
+    valid = den > MIN_TARGET_NORM
+    return torch.where(valid, num / den.clamp_min(MIN_TARGET_NORM), torch.zeros_like(num)).float(), valid

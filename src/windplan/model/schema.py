@@ -1,0 +1,27 @@
+"""What every surrogate checkpoint carries, and the input normalisation shared by training and inference.
+
+Kept free of Lightning so that a planner loading a surrogate imports only torch.
+"""
+
+from __future__ import annotations
+
+import torch
+
+from windplan.data.stats import NormStats
+
+#: Key of the plain-data description in every checkpoint: ``format``, ``windplan_version``,
+#: ``net`` (FilmUNet keyword arguments), ``stats`` (NormStats.as_dict), ``dx`` [m], ``channels``.
+CHECKPOINT_KEY = "windplan_surrogate"
+CHECKPOINT_FORMAT = 1
+
+
+def normalise_inputs(sdf: torch.Tensor, dx: float, stats: NormStats) -> torch.Tensor:
+    """Network input ``(B, 2, X, Y, Z)`` from a signed distance ``(B, 1, X, Y, Z)`` [m]:
+    ``sdf / sdf_scale`` and the cell-centre height ``z / height_scale``.
+
+    The height channel is there because the signed distance excludes the ground (as the
+    paper's input does) while the inflow's log-law profile depends on height above it.
+    """
+    nz = sdf.shape[-1]
+    z = (torch.arange(nz, device=sdf.device, dtype=sdf.dtype) + 0.5) * (dx / stats.height_scale)
+    return torch.cat([sdf / stats.sdf_scale, z.expand_as(sdf)], dim=1)
