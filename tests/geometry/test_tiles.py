@@ -272,3 +272,14 @@ def test_lonlat_round_trip() -> None:
     assert xy_to_lonlat(x, y, CRS) == pytest.approx((24.94, 60.17))
     with pytest.raises(GeometryError):
         lonlat_to_xy(200.0, 60.0, CRS)
+
+
+def test_clip_keeps_every_solid_inside_the_footprint(helsinki: tuple[list[Building], LoadReport]) -> None:
+    buildings, report = helsinki
+    centre = list_tiles(buildings, 120.0, extent=report.extent)[0][0]
+    whole = cut_tile(buildings, report.crs, centre, 120.0, 4.0, (64, 64, 24), report=report)
+    clipped = cut_tile(buildings, report.crs, centre, 120.0, 4.0, (64, 64, 24), report=report, clip=True)
+    cols = np.argwhere(clipped.occupancy.any(axis=2))
+    assert cols.min() >= 32 - 15 and cols.max() <= 32 + 15  # within 60 m of the centre, in cells
+    assert (clipped.occupancy <= whole.occupancy).all() and clipped.occupancy.sum() < whole.occupancy.sum()
+    assert clipped.source["clipped_to_footprint"] is True

@@ -164,6 +164,7 @@ def cut_tile(
     *,
     extent: Extent | None = None,
     report: LoadReport | None = None,
+    clip: bool = False,
 ) -> Scene:
     """Rasterise the buildings of one footprint square into a :class:`Scene`.
 
@@ -192,6 +193,10 @@ def cut_tile(
         the bounds of all ``buildings``.
     report
         The load report, for provenance (file, CRS) and the extent.
+    clip
+        Cut the kept buildings at the footprint square instead of keeping them whole, so
+        that the free margin around the footprint is guaranteed (CFD datasets need clear
+        inlet and outlet planes at every wind direction).
 
     Returns
     -------
@@ -242,6 +247,8 @@ def cut_tile(
     keep = [b for b, k in zip(buildings, _in_square(_centroids(buildings), (cx, cy), footprint)) if k]
     origin = (cx - size_x / 2, cy - size_y / 2, 0.0)
     polygons = [b.polygon for b in keep]
+    if clip:
+        polygons = [p.intersection(square) for p in polygons]
     if phi != 0.0 and polygons:
         # Model frame of rotation.py, applied to the exact polygons: rotate by -phi about c.
         polygons = [affinity.rotate(p, -phi, origin=(cx, cy), use_radians=False) for p in polygons]
@@ -276,6 +283,7 @@ def cut_tile(
         "centre_xy": [cx, cy],
         "centre_lonlat": [lon, lat],
         "footprint": footprint,
+        "clipped_to_footprint": bool(clip),
         "wind_from_deg": float(wind_from_deg),
         "n_buildings": len(keep),
         "n_parts": sum(b.is_part for b in keep),

@@ -99,7 +99,8 @@ def campaign_geometries(campaign: Mapping[str, Any]) -> tuple[dict[str, Callable
             for (x, y), _, _ in tiles:
                 gid = f"{Path(file).name.split('.')[0]}@{x:.0f},{y:.0f}"
                 builders[gid] = (lambda b=buildings, r=report, c=(x, y), g=gid:
-                                 cut_tile(b, r.crs, c, osm["footprint"], osm["dx"], osm["shape"], name=g, report=r))
+                                 cut_tile(b, r.crs, c, osm["footprint"], osm["dx"], osm["shape"], name=g,
+                                          report=r, clip=True))
                 inflows[gid] = dict(osm.get("inflow", {}))
     tunnel = campaign.get("windtunnel")
     if tunnel:
