@@ -1,0 +1,13 @@
+# Shards of the CFD stage (windplan.cfd.shards), split by geometry. The task sets
+# `multiple` from the model's depth.
+_target_: windplan.data.datamodule.ShardDataModule
+data_dir: ${paths.data_dir}/cfd
+grid: null              # [X, Y, Z] to crop/pad every sample to; null: pad to the network's multiple
+val: 0.1                # fraction of samples in [0, 1), or a sample count
+test: 0.1
+seed: 0                 # split seed, apart from the training seed so sweeps keep one split
+batch_size: 1
+num_workers: 0
+augment: true           # mirror y, negate v (a symmetry of the flow problem)
+stats_max_samples: 256
+check_finite: true      # read every array once at setup, skip NaN samples with a warning

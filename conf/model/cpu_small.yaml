@@ -1,0 +1,16 @@
+# 0.46 M parameters at width 8: trains on 2 CPU cores. The task adds `stats` and `dx` from the data.
+_target_: windplan.model.module.SurrogateModule
+width: 8
+depth: 4
+emb_dim: 32
+max_width: null
+max_groups: 8
+lr: 1.0e-4
+weight_decay: 0.01
+plateau_patience: null
+image_every_n_epochs: 1
+optimizer:
+  _target_: torch.optim.AdamW
+  _partial_: true
+  lr: ${model.lr}
+  weight_decay: ${model.weight_decay}

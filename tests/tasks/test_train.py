@@ -1,0 +1,118 @@
+import csv
+import inspect
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import lightning as L
+import numpy as np
+import pytest
+import yaml
+from hydra import compose, initialize_config_dir
+
+from windplan.data.synthetic import write_synthetic_dataset
+from windplan.model import load_surrogate
+from windplan.tasks.train import run
+
+REPO = Path(__file__).resolve().parents[2]
+CONF_DIR = REPO / "conf"
+
+
+@pytest.fixture(scope="module")
+def shard_dir(tmp_path_factory):
+    """6 geometries x 2 speeds at 16 x 16 x 8, as in tests/data."""
+    out = tmp_path_factory.mktemp("shards")
+    write_synthetic_dataset(out, n_geometries=6, speeds=(2.0, 5.0), grid=(16, 16, 8), wind_from_deg=(270.0, 180.0))
+    return out
+
+
+def _compose(overrides, return_hydra_config=False):
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        return compose(config_name="train", overrides=overrides, return_hydra_config=return_hydra_config)
+
+
+def _tiny(shard_dir, out, *extra):
+    return ["debug=fast", f"data.data_dir={shard_dir}", "data.val=0.17", "data.test=0.17", f"paths.output_dir={out}",
+            "model.width=4", "model.depth=3", "model.emb_dim=8", *extra]
+
+
+def test_a_few_real_training_steps_then_eval(shard_dir, tmp_path):
+    train_dir = tmp_path / "train"
+    result = run(_compose(_tiny(shard_dir, train_dir, "trainer.limit_train_batches=3")))
+    for key in ("train/loss", "val/nl2", "val/nl2_u", "val/nl2_k", "test/nl2", "test/nl2_w"):
+        assert np.isfinite(result[key]), key
+    best = Path(result["best_model_path"])
+    assert best == train_dir / "checkpoints" / "best.ckpt" and (train_dir / "checkpoints" / "last.ckpt").is_file()
+    assert json.loads((train_dir / "metrics.json").read_text())["val/nl2"] == result["val/nl2"]
+    rows = list(csv.DictReader(open(next(train_dir.glob("csv/version_*/metrics.csv")))))
+    assert any(r.get("val/nl2") for r in rows) and any(r.get("train/loss") for r in rows)
+    assert load_surrogate(best, dx=4.0).net.config["width"] == 4
+
+    eval_dir = tmp_path / "eval"
+    summary = run(_compose(_tiny(shard_dir, eval_dir, "mode=eval", f"ckpt_path={best}")))
+    assert summary["n_samples"] == 2 and summary["zero"]["nl2"] == pytest.approx(1.0)
+    assert summary["scaled_mean"]["nl2"] < summary["zero"]["nl2"]
+    assert set(summary["model"]) == {"nl2", "nl2_u", "nl2_v", "nl2_w", "nl2_k"}
+    for name in ("eval.json", "eval.md", "per_sample.csv", "prediction.png"):
+        assert (eval_dir / name).stat().st_size > 0, name
+    assert "| scaled_mean |" in (eval_dir / "eval.md").read_text()
+
+
+def test_wandb_offline_writes_a_local_run_with_images(shard_dir, tmp_path, monkeypatch):
+    monkeypatch.setenv("WANDB_MODE", "offline")
+    monkeypatch.setenv("WANDB_SILENT", "true")
+    run(_compose(_tiny(shard_dir, tmp_path, "logger=wandb", "test_after_fit=false")))
+    runs = list((tmp_path / "wandb").glob("offline-run-*"))
+    assert len(runs) == 1 and list(runs[0].glob("run-*.wandb"))
+    assert list(runs[0].glob("files/media/images/val/slices_*.png"))
+
+
+def _train_py(args, tmp_path, timeout=240):
+    env = dict(os.environ, WANDB_MODE="offline", HYDRA_FULL_ERROR="1", PYTHONWARNINGS="ignore")
+    proc = subprocess.run([sys.executable, str(REPO / "train.py"), *args], cwd=tmp_path, env=env,
+                          capture_output=True, text=True, timeout=timeout)
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    return proc
+
+
+def test_multirun_sweeps_widths(shard_dir, tmp_path):
+    args = [a for a in _tiny(shard_dir, "x") if not a.startswith(("paths.output_dir", "model.width"))]
+    _train_py(["-m", *args, "model.width=4,6", "test_after_fit=false", f"hydra.sweep.dir={tmp_path / 'sweep'}"],
+              tmp_path)
+    widths = [load_surrogate(tmp_path / "sweep" / str(n) / "checkpoints" / "best.ckpt").net.config["width"]
+              for n in (0, 1)]
+    assert widths == [4, 6]
+
+
+def test_ddp_with_two_cpu_processes(shard_dir, tmp_path):
+    args = [a for a in _tiny(shard_dir, "x") if not a.startswith("paths.output_dir")]
+    run_dir = tmp_path / "ddp"
+    proc = _train_py([*args, "trainer=ddp", "trainer.accelerator=cpu", "trainer.devices=2",
+                      f"hydra.run.dir={run_dir}"], tmp_path)
+    text = proc.stdout + proc.stderr
+    assert "distributed_backend=gloo" in text and "All distributed processes registered" in text
+    assert (run_dir / "checkpoints" / "best.ckpt").is_file()
+    assert np.isfinite(json.loads((run_dir / "metrics.json").read_text())["test/nl2"])
+
+
+def test_configs_compose_for_every_preset():
+    cfg = _compose(["experiment=paper", "paths.output_dir=unused"])
+    assert (cfg.model.width, cfg.model.depth, cfg.trainer.strategy) == (36, 6, "ddp")
+    assert (cfg.data.val, cfg.data.test) == (256, 64) and cfg.logger.wandb.offline and not cfg.logger.wandb.log_model
+    cfg = _compose(["hparams_search=optuna", "paths.output_dir=unused"], return_hydra_config=True)
+    assert cfg.hydra.sweeper._target_.endswith("OptunaSweeper") and "model.lr" in cfg.hydra.sweeper.params
+
+
+def test_train_config_shape_follows_house_style():
+    raw = yaml.safe_load((CONF_DIR / "train.yaml").read_text())
+    assert raw["defaults"][0] == "_self_"
+    defaults = inspect.signature(L.Trainer.__init__).parameters
+    for name in ("cpu", "ddp"):
+        spec = yaml.safe_load((CONF_DIR / "trainer" / f"{name}.yaml").read_text())
+        for key, value in spec.items():
+            if key in ("_target_", "defaults") or (name, key) == ("ddp", "num_nodes"):  # listed for overrides
+                continue
+            assert defaults[key].default != value, f"trainer/{name}.yaml repeats the default {key}={value}"
+    assert "api_key" not in (CONF_DIR / "logger" / "wandb.yaml").read_text().lower().replace("wandb_api_key", "")
