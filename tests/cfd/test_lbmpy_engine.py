@@ -135,3 +135,17 @@ def test_factory(solver):
 def test_missing_xlb_gives_the_install_hint():
     with pytest.raises(EngineUnavailableError, match=r"pip install xlb==0\.3\.1 warp-lang==1\.10\.1"):
         make_solver("xlb")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("vectorize", ["avx", "none"])
+def test_other_vector_targets_agree(solver, box_scene, vectorize):
+    """Scalar and AVX2 builds (compiled on first use, ~20 s each) match the default build to fp32 round-off."""
+    from windplan.cfd.lbmpy_engine import LbmpySolver, _cpu_flags
+
+    if vectorize == "avx" and not {"avx2", "fma"} <= _cpu_flags():
+        pytest.skip("CPU without AVX2/FMA")
+    sched = Schedule(100, 50, 10, check_every=50)
+    ref = solver.solve(box_scene, Inflow(5.0), sched, seed=2)
+    other = LbmpySolver(threads=1, vectorize=vectorize).solve(box_scene, Inflow(5.0), sched, seed=2)
+    assert other.stable and np.allclose(other.fields[:3], ref.fields[:3], atol=1e-3)
