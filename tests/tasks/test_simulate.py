@@ -56,3 +56,22 @@ def test_engine_selection_errors(tmp_path):
     except ImportError:
         with pytest.raises(EngineUnavailableError, match="pip install xlb"):
             run(_compose(["cfd/engine=xlb", f"paths.output_dir={tmp_path}"]))
+
+
+def test_campaign_scales_out_with_the_submitit_local_launcher(tmp_path):
+    """Two campaign parts as parallel local jobs of Hydra's submitit launcher, sharing one dataset directory."""
+    import subprocess
+    import sys
+
+    root = CONF_DIR.parent
+    out = tmp_path / "dataset"
+    cmd = [sys.executable, str(root / "simulate.py"), "-m", "hydra/launcher=submitit_local", "campaign=tiny",
+           "campaign.parts=2", "campaign.part=0,1", f"campaign.out_dir={out}", "schedule.preset=test",
+           "cfd.engine.options.threads=1", "progress=false", f"hydra.sweep.dir={tmp_path / 'multirun'}",
+           "hydra.launcher.timeout_min=10"]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=600, cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    samples = [s.sample_id for shard in list_shards(out) for s in iter_samples(shard)]
+    assert sorted(samples) == ["scenario1-v0-000", "scenario1-v0-001", "scenario1-v1-000", "scenario1-v1-001"]
+    assert {p.name.split("-")[1] for p in list_shards(out)} == {"p000", "p001"}  # both parts wrote
+    assert len(list((tmp_path / "multirun").glob("*/campaign_summary.json"))) == 2
