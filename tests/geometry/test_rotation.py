@@ -2,7 +2,14 @@ import numpy as np
 import pytest
 
 from windplan.geometry import GeometryError, Scene
-from windplan.geometry.rotation import fields_to_world, flow_angle_deg, rotate_points, to_model_frame
+from windplan.geometry.rotation import (
+    fields_to_model,
+    fields_to_world,
+    flow_angle_deg,
+    model_cells_inside_world,
+    rotate_points,
+    to_model_frame,
+)
 
 
 @pytest.mark.parametrize(("wind_from", "phi"), [(270, 0), (180, 90), (90, 180), (0, 270), (225, 45), (-90, 0)])
@@ -74,3 +81,17 @@ def test_rotation_refuses_rotated_input_and_bad_fields():
         fields_to_world(np.zeros((4, 3, 3, 3)), model)
     with pytest.raises(GeometryError, match="finite"):
         flow_angle_deg(float("nan"))
+
+
+@pytest.mark.parametrize(("wind_from", "tolerance"), [(180.0, 1e-6), (235.0, 0.02)])
+def test_fields_to_model_inverts_fields_to_world(wind_from, tolerance):
+    scene = _square_scene()
+    model = to_model_frame(scene, wind_from)
+    i, j, k = np.meshgrid(*(np.arange(n, dtype=np.float32) for n in scene.shape), indexing="ij")
+    smooth = np.stack([np.sin(i / 5) + np.cos(j / 7), np.cos(i / 6) * np.sin(j / 4), k / 6, 1 + np.sin(j / 5) ** 2])
+    back = fields_to_model(fields_to_world(smooth, model), scene, wind_from)
+    inside = model_cells_inside_world(scene, wind_from)
+    assert inside.all() == (wind_from == 180.0)  # a quarter turn of a square grid loses no cell
+    # Away from the rotated corners, where "nearest" filling takes over, the round trip returns the field.
+    centre = np.hypot(i - 9.5, j - 9.5) < 7
+    np.testing.assert_allclose(back[:, centre], smooth[:, centre], atol=tolerance)

@@ -51,6 +51,19 @@ def rotate_points(points: np.ndarray, scene: Scene, phi_deg: float) -> np.ndarra
     return p
 
 
+def _source_indices(scene: Scene, phi_deg: float) -> tuple[np.ndarray, np.ndarray]:
+    """Fractional cell indices ``(fi, fj)``, each ``(nx, ny)``, of the cell centres rotated by ``phi_deg``.
+
+    Sampling a grid there gives that grid as seen from a frame turned by ``-phi_deg``.
+    """
+    xs, ys = scene.axis_centres(0), scene.axis_centres(1)
+    X, Y = np.meshgrid(xs, ys, indexing="ij")
+    turned = rotate_points(np.stack([X, Y, np.zeros_like(X)], axis=-1), scene, phi_deg)
+    fi = (turned[..., 0] - scene.origin[0]) / scene.dx - 0.5
+    fj = (turned[..., 1] - scene.origin[1]) / scene.dx - 0.5
+    return fi, fj
+
+
 def to_model_frame(scene: Scene, wind_from_deg: float) -> Scene:
     """The scene seen in the model frame for a wind from ``wind_from_deg`` (meteorological degrees).
 
@@ -63,20 +76,56 @@ def to_model_frame(scene: Scene, wind_from_deg: float) -> Scene:
     phi = flow_angle_deg(wind_from_deg)
     if phi == 0.0:
         return scene
-    nx, ny, nz = scene.shape
-    xs, ys = scene.axis_centres(0), scene.axis_centres(1)
-    X, Y = np.meshgrid(xs, ys, indexing="ij")
-    plane = np.stack([X, Y, np.zeros_like(X)], axis=-1)
-    world = rotate_points(plane, scene, phi)
-    # Cell index containing each rotated centre; rounding keeps 90-degree turns exact.
-    fi = (world[..., 0] - scene.origin[0]) / scene.dx - 0.5
-    fj = (world[..., 1] - scene.origin[1]) / scene.dx - 0.5
-    i, j = np.rint(fi).astype(int), np.rint(fj).astype(int)
-    inside = (i >= 0) & (i < nx) & (j >= 0) & (j < ny)
+    inside, i, j = _nearest_sources(scene, phi)
     occ = np.zeros(scene.shape, dtype=bool)
     occ[inside] = scene.occupancy[i[inside], j[inside]]
     source = dict(scene.source, wind_from_deg=float(wind_from_deg))
     return scene.with_occupancy(occ, rotation_deg=phi, source=source)
+
+
+def _nearest_sources(scene: Scene, phi_deg: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    # Rounding to the nearest centre keeps 90-degree turns exact.
+    fi, fj = _source_indices(scene, phi_deg)
+    i, j = np.rint(fi).astype(int), np.rint(fj).astype(int)
+    inside = (i >= 0) & (i < scene.shape[0]) & (j >= 0) & (j < scene.shape[1])
+    return inside, i, j
+
+
+def model_cells_inside_world(world_scene: Scene, wind_from_deg: float) -> np.ndarray:
+    """Boolean ``(nx, ny, nz)``: model-frame cells whose centre lies inside the world domain.
+
+    The corners of a rotated model grid fall outside the world domain and hold no data.
+    """
+    phi = flow_angle_deg(wind_from_deg)
+    nz = world_scene.shape[2]
+    if phi == 0.0:
+        return np.ones(world_scene.shape, dtype=bool)
+    inside, _, _ = _nearest_sources(world_scene, phi)
+    return np.repeat(inside[:, :, None], nz, axis=2)
+
+
+def _turn_fields(fields: np.ndarray, scene: Scene, angle_deg: float, vector_channels: tuple[int, int]) -> np.ndarray:
+    """Fields on ``scene``'s grid seen from a frame turned by ``-angle_deg``: trilinear resampling
+    at the centres rotated by ``-angle_deg``, horizontal vectors rotated by ``+angle_deg``."""
+    arr = np.asarray(fields, dtype=np.float32)
+    if arr.ndim != 4 or arr.shape[1:] != scene.shape:
+        raise GeometryError(f"fields must be (channels, {', '.join(map(str, scene.shape))}), got {arr.shape}")
+    if angle_deg % 360.0 == 0.0:
+        return arr.copy()
+    fi, fj = _source_indices(scene, -angle_deg)
+    nz = scene.shape[2]
+    coords = np.stack(
+        [np.repeat(fi[..., None], nz, axis=2), np.repeat(fj[..., None], nz, axis=2),
+         np.broadcast_to(np.arange(nz, dtype=float), fi.shape + (nz,))]
+    )
+    # Cells outside the source grid take the nearest value there.
+    out = np.stack([ndimage.map_coordinates(ch, coords, order=1, mode="nearest") for ch in arr])
+    a, b = vector_channels
+    rot = _rotation(angle_deg)
+    ua, ub = out[a].copy(), out[b].copy()
+    out[a] = rot[0, 0] * ua + rot[0, 1] * ub
+    out[b] = rot[1, 0] * ua + rot[1, 1] * ub
+    return out.astype(np.float32)
 
 
 def fields_to_world(fields: np.ndarray, model_scene: Scene, vector_channels: tuple[int, int] = (0, 1)) -> np.ndarray:
@@ -96,27 +145,15 @@ def fields_to_world(fields: np.ndarray, model_scene: Scene, vector_channels: tup
     ``(channels, nx, ny, nz)`` on the world grid (same shape, spacing and origin), trilinear
     interpolation; world cells outside the model domain take the nearest model value.
     """
-    arr = np.asarray(fields, dtype=np.float32)
-    if arr.ndim != 4 or arr.shape[1:] != model_scene.shape:
-        raise GeometryError(f"fields must be (channels, {', '.join(map(str, model_scene.shape))}), got {arr.shape}")
-    phi = model_scene.rotation_deg
-    if phi == 0.0:
-        return arr.copy()
-    xs, ys = model_scene.axis_centres(0), model_scene.axis_centres(1)
-    X, Y = np.meshgrid(xs, ys, indexing="ij")
-    plane = np.stack([X, Y, np.zeros_like(X)], axis=-1)
-    model_xy = rotate_points(plane, model_scene, -phi)
-    fi = (model_xy[..., 0] - model_scene.origin[0]) / model_scene.dx - 0.5
-    fj = (model_xy[..., 1] - model_scene.origin[1]) / model_scene.dx - 0.5
-    nz = model_scene.shape[2]
-    coords = np.stack(
-        [np.repeat(fi[..., None], nz, axis=2), np.repeat(fj[..., None], nz, axis=2),
-         np.broadcast_to(np.arange(nz, dtype=float), fi.shape + (nz,))]
-    )
-    out = np.stack([ndimage.map_coordinates(ch, coords, order=1, mode="nearest") for ch in arr])
-    a, b = vector_channels
-    rot = _rotation(phi)
-    ua, ub = out[a].copy(), out[b].copy()
-    out[a] = rot[0, 0] * ua + rot[0, 1] * ub
-    out[b] = rot[1, 0] * ua + rot[1, 1] * ub
-    return out.astype(np.float32)
+    return _turn_fields(fields, model_scene, model_scene.rotation_deg, vector_channels)
+
+
+def fields_to_model(fields: np.ndarray, world_scene: Scene, wind_from_deg: float,
+                    vector_channels: tuple[int, int] = (0, 1)) -> np.ndarray:
+    """The inverse of :func:`fields_to_world`: world-frame fields onto the model grid of ``wind_from_deg``.
+
+    ``fields`` is ``(channels, nx, ny, nz)`` on ``world_scene``'s grid (world-frame u, v in
+    ``vector_channels``); the result has u along the wind. Model cells outside the world
+    domain take the nearest world value (see :func:`model_cells_inside_world`).
+    """
+    return _turn_fields(fields, world_scene, -flow_angle_deg(wind_from_deg), vector_channels)
