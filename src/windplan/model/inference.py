@@ -55,10 +55,15 @@ class Surrogate:
         Grid spacing [m] it was trained on.
     channels
         Output channel names (u, v, w, k).
+    channels_last
+        Run in the ``channels_last_3d`` memory layout: about twice as fast on this CPU at
+        256 x 256 x 80 (oneDNN convolutions skip their layout reorders; see bench/model.py).
     """
 
-    def __init__(self, net: FilmUNet, stats: NormStats, dx: float, channels: Sequence[str] = FIELD_CHANNELS) -> None:
-        self.net = net.eval()
+    def __init__(self, net: FilmUNet, stats: NormStats, dx: float, channels: Sequence[str] = FIELD_CHANNELS,
+                 channels_last: bool = True) -> None:
+        self.memory_format = torch.channels_last_3d if channels_last else torch.contiguous_format
+        self.net = net.eval().to(memory_format=self.memory_format)
         self.stats = stats
         self.dx = float(dx)
         self.channels = list(channels)
@@ -111,7 +116,8 @@ class Surrogate:
         grid = padded_shape(sdf.shape, self.net.multiple)
         x = torch.from_numpy(fit_grid(sdf[None], grid, float(sdf.max())))[None].to(self.device)
         s = torch.tensor([float(speed)], device=self.device)
-        pred_n = self.net(normalise_inputs(x, self.dx, self.stats), s / self.stats.speed_scale)
+        x = normalise_inputs(x, self.dx, self.stats).contiguous(memory_format=self.memory_format)
+        pred_n = self.net(x, s / self.stats.speed_scale)
         mean = torch.tensor(self.stats.mean, device=self.device).view(1, -1, 1, 1, 1)
         std = torch.tensor(self.stats.std, device=self.device).view(1, -1, 1, 1, 1)
         pred = (pred_n * std + mean)[0].float().cpu().numpy()
