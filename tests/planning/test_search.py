@@ -13,7 +13,7 @@ def oracle(cost, s, g):
     return float(cum[g])
 
 
-@pytest.mark.parametrize("method", ["astar", "bucket"])
+@pytest.mark.parametrize("method", ["auto", "bidir", "bucket", "astar"])
 @pytest.mark.parametrize("seed", [0, 1, 2, 3])
 def test_optimum_matches_skimage(seed, method, make_field):
     cost = make_field((14, 11, 7), seed)
@@ -23,15 +23,11 @@ def test_optimum_matches_skimage(seed, method, make_field):
     res = find_path(cost, origin + (np.add(s, 0.5)) * dx, origin + (np.add(g, 0.5)) * dx, dx=dx, origin=origin, method=method)
     expected = oracle(cost, s, g) * dx
     assert res.cost == pytest.approx(expected, rel=1e-9)
-    assert tuple(res.cells[0]) == s and tuple(res.cells[-1]) == g
-    steps = np.abs(np.diff(res.cells, axis=0))
-    assert steps.max() == 1 and np.all(steps.sum(axis=1) >= 1)
-    assert np.all(np.isfinite(cost[tuple(res.cells.T)]))
-    assert path_cost(cost, res.cells, dx=dx) == pytest.approx(res.cost, rel=1e-12)
+    check_path(res, cost, dx, s, g)
     np.testing.assert_allclose(res.points, origin + (res.cells + 0.5) * dx)
 
 
-@pytest.mark.parametrize("method", ["astar", "bucket"])
+@pytest.mark.parametrize("method", ["auto", "bidir", "bucket", "astar"])
 @pytest.mark.parametrize("seed", [4, 5, 6])
 def test_optimum_in_corridor_matches_skimage(seed, method, make_field):
     cost = make_field((16, 16, 8), seed, blocked=0.15)
@@ -55,7 +51,7 @@ def test_optimum_in_corridor_matches_skimage(seed, method, make_field):
 def test_finite_huge_obstacles_and_flat_field(make_field):
     cost = make_field((12, 12, 6), 9)
     cost[np.isinf(cost)] = 1e6
-    for method in ("astar", "bucket"):
+    for method in ("auto", "bidir", "bucket", "astar"):
         res = find_path(cost, (0.5, 0.5, 0.5), (11.5, 11.5, 5.5), dx=1.0, method=method)
         assert res.cost == pytest.approx(oracle(cost, (0, 0, 0), (11, 11, 5)), rel=1e-9)
     flat = np.ones((10, 10, 10))
@@ -63,9 +59,80 @@ def test_finite_huge_obstacles_and_flat_field(make_field):
     assert res.cost == pytest.approx(9 * np.sqrt(3))
 
 
-def test_same_cell():
-    res = find_path(np.ones((3, 3, 3)), (0.2, 0.2, 0.2), (0.8, 0.9, 0.1), dx=1.0)
+METHODS = ["auto", "bidir", "bucket", "astar"]
+
+
+def check_path(res, cost, dx, s, g):
+    """The path runs from s to g through passable 26-neighbours and costs what it reports."""
+    assert tuple(res.cells[0]) == tuple(s) and tuple(res.cells[-1]) == tuple(g)
+    steps = np.abs(np.diff(res.cells, axis=0))
+    assert steps.max(initial=1) == 1 and np.all(steps.sum(axis=1) >= 1)
+    assert np.all(np.isfinite(cost[tuple(res.cells.T)]))
+    assert path_cost(cost, res.cells, dx=dx) == pytest.approx(res.cost, rel=1e-12)
+
+
+def test_auto_is_bidirectional(make_field):
+    res = find_path(make_field((9, 8, 5), 11), (0.5, 0.5, 0.5), (8.5, 7.5, 4.5), dx=1.0)
+    assert res.method == "bidir"
+
+
+@pytest.mark.parametrize("seed", range(10, 22))
+def test_bidirectional_random_pairs(seed, make_field):
+    """Random endpoints on random fields: the halves meet in a cell or across an edge."""
+    rng = np.random.default_rng(seed)
+    shape = tuple(int(v) for v in rng.integers(4, 13, size=3))
+    cost = make_field(shape, seed, blocked=float(rng.uniform(0.0, 0.3)))
+    s, g = (tuple(int(rng.integers(0, n)) for n in shape) for _ in range(2))
+    cost[s] = rng.uniform(0.5, 3.0)
+    cost[g] = rng.uniform(0.5, 3.0)
+    dx = float(rng.uniform(0.2, 2.0))
+    expected = oracle(cost, s, g) * dx
+    kw = dict(dx=dx)
+    if not np.isfinite(expected):
+        for method in METHODS:
+            with pytest.raises(PlanningError, match="cannot be reached"):
+                find_path(cost, (np.add(s, 0.5)) * dx, (np.add(g, 0.5)) * dx, method=method, **kw)
+        return
+    for method in METHODS:
+        res = find_path(cost, (np.add(s, 0.5)) * dx, (np.add(g, 0.5)) * dx, method=method, **kw)
+        assert res.cost == pytest.approx(expected, rel=1e-9), method
+        check_path(res, cost, dx, s, g)
+
+
+def test_growing_queues_and_overflow_heap():
+    """A field big enough that bucket slots and the overflow heap (finite 1e6 walls) grow."""
+    rng = np.random.default_rng(3)
+    cost = rng.uniform(1.0, 1.05, (40, 36, 24))
+    cost[rng.random(cost.shape) < 0.1] = 1e6
+    cost[10:12, :30, :20] = 1e6  # a wall to go round or through
+    s, g = (0, 0, 0), (39, 35, 23)
+    cost[s] = cost[g] = 1.0
+    expected = oracle(cost, s, g)
+    for method in METHODS:
+        res = find_path(cost, np.add(s, 0.5), np.add(g, 0.5), dx=1.0, method=method)
+        assert res.cost == pytest.approx(expected, rel=1e-9), method
+        check_path(res, cost, 1.0, s, g)
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_same_cell(method):
+    res = find_path(np.ones((3, 3, 3)), (0.2, 0.2, 0.2), (0.8, 0.9, 0.1), dx=1.0, method=method)
     assert res.cost == 0.0 and len(res.cells) == 1
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_unreachable_pockets(method):
+    """Goal or start sealed in a pocket: the pocket's half runs dry and the search says so."""
+    cost = np.full((9, 9, 6), 2.0)
+    cost[5:8, 5:8, 0:3] = np.inf
+    cost[6, 6, 1] = 1.0  # a free cell sealed inside the block
+    for a, b in (((0.5, 0.5, 0.5), (6.5, 6.5, 1.5)), ((6.5, 6.5, 1.5), (0.5, 0.5, 0.5))):
+        with pytest.raises(PlanningError, match="cannot be reached"):
+            find_path(cost, a, b, dx=1.0, method=method)
+    # with the pocket opened up, the same search succeeds and matches the oracle
+    cost[6, 6, 2] = 1.0
+    res = find_path(cost, (0.5, 0.5, 0.5), (6.5, 6.5, 1.5), dx=1.0, method=method)
+    assert res.cost == pytest.approx(oracle(cost, (0, 0, 0), (6, 6, 1)), rel=1e-9)
 
 
 def test_errors():
@@ -97,6 +164,8 @@ def test_errors():
         find_path(nan, (1, 1, 1), (5, 5, 1), **kw)
     with pytest.raises(PlanningError, match="> 0"):
         find_path(open_cost * 0, (1, 1, 1), (5, 5, 1), **kw)
+    with pytest.raises(PlanningError, match="unknown search method"):
+        find_path(open_cost, (1, 1, 1), (5, 5, 1), method="dijkstra", **kw)  # type: ignore[arg-type]
     with pytest.raises(PlanningError, match="three finite"):
         find_path(open_cost, (1, np.nan, 1), (5, 5, 1), **kw)
 

@@ -1,13 +1,14 @@
 """Compiled shortest-path searches on a padded, flattened 26-connected voxel grid.
 
-Both kernels work on ``half_cost``: half the cell cost, flattened in C order from a grid that
+All kernels work on ``half_cost``: half the cell cost, flattened in C order from a grid that
 carries a one-cell border of ``+inf`` on every side, so that a neighbour offset never leaves
 the array and no bounds test is needed in the inner loop. The cost of the step ``u -> v`` in
 direction ``d`` is ``lengths[d] * (half_cost[u] + half_cost[v])``, i.e. step length times the
 mean of the two cell costs (scikit-image's ``MCP_Geometric``). ``+inf`` cells are never entered.
+The cost is symmetric, so a search from the goal over the same arrays is the backward search.
 
-``parent`` stores the direction index (0..25) of the step that reached a cell, -1 for none:
-one byte a cell instead of a four-byte predecessor index.
+``parent`` stores the direction index (0..25) of the step that reached a cell: one byte a cell
+instead of a four-byte predecessor index; the predecessor is ``v - offsets[parent[v]]``.
 
 See :mod:`windplan.planning.search` for the exactness arguments.
 """
@@ -17,22 +18,50 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-_UNSEEN = 0
-_BUCKETED = 1
-_OVERFLOW = 2
-_SETTLED = 3
+#: ``shared`` slots of :func:`dial_sweep`: the two searches' bucket floors, then their best meets.
+TAU = 0
+MU = 2
+#: ``_drain`` return codes.
+_BUCKET_DONE = 0
+_SLOT_FULL = 1
+_HEAP_FULL = 2
+_TARGET = 3
+#: Bucket floors are shrunk by this relative margin so that ``d < tau`` implies
+#: ``floor(d / delta) < cur`` despite rounding in ``d * (1 / delta)``.
+_TAU_MARGIN = 1e-12
 
 
 @njit(cache=True, nogil=True)
-def _heap_push(keys: np.ndarray, nodes: np.ndarray, size: int, key: float, node: int):
-    """Push onto a plain binary min-heap stored in ``keys``/``nodes``; grows them when full."""
-    if size == keys.size:
-        grown_k = np.empty(2 * keys.size, np.float64)
-        grown_n = np.empty(2 * keys.size, np.int64)
-        grown_k[:size] = keys[:size]
-        grown_n[:size] = nodes[:size]
-        keys = grown_k
-        nodes = grown_n
+def finite_stats(values: np.ndarray):
+    """``(min, max, mean)`` of the finite entries of a 3-D array in one pass (``inf`` if none)."""
+    lo = np.inf
+    hi = -np.inf
+    total = 0.0
+    count = 0
+    for i in range(values.shape[0]):
+        for j in range(values.shape[1]):
+            for k in range(values.shape[2]):
+                x = values[i, j, k]
+                if x < np.inf:
+                    lo = min(lo, x)
+                    hi = max(hi, x)
+                    total += x
+                    count += 1
+    if count == 0:
+        return np.inf, np.inf, np.inf
+    return lo, hi, total / count
+
+
+@njit(cache=True, nogil=True)
+def fill(a: np.ndarray, value: float) -> None:
+    """``a[:] = value`` without the GIL (so the two halves initialise their arrays in parallel)."""
+    for i in range(a.size):
+        a[i] = value
+
+
+@njit(cache=True, nogil=True)
+def _oheap_push(keys: np.ndarray, nodes: np.ndarray, size: int, key: float, node: int) -> int:
+    """Push onto a binary min-heap in ``keys``/``nodes`` (the caller guarantees room)."""
     i = size
     while i > 0:
         p = (i - 1) >> 1
@@ -43,12 +72,12 @@ def _heap_push(keys: np.ndarray, nodes: np.ndarray, size: int, key: float, node:
         i = p
     keys[i] = key
     nodes[i] = node
-    return keys, nodes, size + 1
+    return size + 1
 
 
 @njit(cache=True, nogil=True)
-def _heap_pop(keys: np.ndarray, nodes: np.ndarray, size: int):
-    """Remove the root of the plain binary min-heap; returns (key, node, new size)."""
+def _oheap_pop(keys: np.ndarray, nodes: np.ndarray, size: int):
+    """Remove the root of the binary min-heap; returns ``(key, node, new size)``."""
     top_k = keys[0]
     top_n = nodes[0]
     size -= 1
@@ -73,124 +102,238 @@ def _heap_pop(keys: np.ndarray, nodes: np.ndarray, size: int):
 
 
 @njit(cache=True, nogil=True)
-def bucket_search(
-    half_cost: np.ndarray,
-    offsets: np.ndarray,
-    lengths: np.ndarray,
-    start: int,
-    goal: int,
-    delta: float,
-    n_buckets: int,
-):
-    """Exact Dijkstra with a bucket queue of width ``delta`` < the lightest edge (Dinitz).
+def _drain(half_cost, offsets, lengths, dist, done, parent, bk, cnt, okeys, onodes, scal, cur, k, inv, target, other):
+    """Settle the cells of bucket ``cur`` from list position ``k`` on (the hot loop).
 
-    Buckets form a circular window of ``n_buckets`` slots over ``[cur, cur + n_buckets)``
-    (absolute bucket numbers ``floor(d / delta)``); a tentative distance past the window goes
-    to an overflow binary heap and moves into its bucket when the window reaches it. Within a
-    bucket cells sit on intrusive doubly-linked lists, so a decrease-key is O(1).
-
-    Returns ``(distance to goal or inf, parent directions, number of settled cells)``.
+    It never reallocates (so numba keeps reference counting out of the loop): when a bucket
+    slot or the overflow heap is full it returns ``(code, k)`` so that the caller can grow them
+    and resume at ``k``. ``scal`` holds ``[overflow size, entries in window, settled, best meet,
+    longest slot]``; the caller sets the longest slot when a bucket starts.
     """
-    n = half_cost.size
-    dist = np.full(n, np.inf)
-    parent = np.full(n, -1, np.int8)
-    state = np.zeros(n, np.uint8)
-    nxt = np.empty(n, np.int32)
-    prv = np.empty(n, np.int32)
-    head = np.full(n_buckets, -1, np.int32)
-    slot_of = np.empty(n, np.int32)
-    okeys = np.empty(1024, np.float64)
-    onodes = np.empty(1024, np.int64)
-    osize = 0
-    in_buckets = 0
-    settled = 0
+    nb = cnt.size
+    mask = nb - 1
+    cap = bk.shape[1]
+    ocap = okeys.size
+    slot = cur & mask
+    osize = np.int64(scal[0])
+    in_window = np.int64(scal[1])
+    settled = np.int64(scal[2])
+    mu = scal[3]
+    longest = np.int64(scal[4])
     n_dir = offsets.size
-
-    dist[start] = 0.0
-    head[0] = start
-    nxt[start] = -1
-    prv[start] = -1
-    slot_of[start] = 0
-    state[start] = _BUCKETED
-    in_buckets = 1
-    cur = 0  # absolute number of the bucket being drained
-
-    while True:
-        if in_buckets == 0:
-            if osize == 0:
-                break  # goal unreachable
-            # the window is empty: jump straight to the bucket of the lightest overflow entry
-            cur = max(cur, np.int64(okeys[0] / delta))
-        # pull overflow entries whose bucket the window now covers
-        while osize > 0 and np.int64(okeys[0] / delta) < cur + n_buckets:
-            key, node, osize = _heap_pop(okeys, onodes, osize)
-            if state[node] != _OVERFLOW or dist[node] != key:
-                continue  # stale duplicate left behind by a decrease-key
-            s = np.int64(key / delta) % n_buckets
-            h = head[s]
-            nxt[node] = h
-            prv[node] = -1
-            if h != -1:
-                prv[h] = node
-            head[s] = node
-            slot_of[node] = s
-            state[node] = _BUCKETED
-            in_buckets += 1
-        slot = cur % n_buckets
-        u = head[slot]
-        if u == -1:
-            cur += 1
-            continue
-        # unlink u (the head of its list)
-        h = nxt[u]
-        head[slot] = h
-        if h != -1:
-            prv[h] = -1
-        in_buckets -= 1
-        state[u] = _SETTLED
-        settled += 1
-        if u == goal:
+    code = _BUCKET_DONE
+    while k < cnt[slot]:
+        # room for every push this cell can make, checked before it is settled
+        if longest + n_dir > cap:
+            code = _SLOT_FULL
             break
+        if osize + n_dir > ocap:
+            code = _HEAP_FULL
+            break
+        u = bk[slot, k]
+        k += 1
+        if done[u]:
+            continue  # a stale entry: u was settled from a lower bucket or earlier in this one
+        done[u] = 1
+        settled += 1
         du = dist[u]
+        if u == target:
+            code = _TARGET
+            break
+        if target < 0:
+            # a meet at u: d_f(u) + (a path cost from u read from the other search)
+            m = du + other[u]
+            if m < mu:
+                mu = m
         hu = half_cost[u]
         for d in range(n_dir):
             v = u + offsets[d]
-            if state[v] == _SETTLED:
-                continue
-            hv = half_cost[v]
-            if hv == np.inf:
-                continue
-            nd = du + lengths[d] * (hu + hv)
-            if nd < dist[v]:
-                if state[v] == _BUCKETED:
-                    s = slot_of[v]
-                    a = prv[v]
-                    b = nxt[v]
-                    if a == -1:
-                        head[s] = b
-                    else:
-                        nxt[a] = b
-                    if b != -1:
-                        prv[b] = a
-                    in_buckets -= 1
+            # an impassable v gives nd = inf, which is never < dist[v]: no branch needed
+            nd = du + lengths[d] * (hu + half_cost[v])
+            dv = dist[v]
+            if nd < dv:  # never true for a settled v: its distance is below (cur + 1) delta < nd
                 dist[v] = nd
                 parent[v] = d
-                absb = np.int64(nd / delta)
-                if absb < cur + n_buckets:
-                    s = absb % n_buckets
-                    h = head[s]
-                    nxt[v] = h
-                    prv[v] = -1
-                    if h != -1:
-                        prv[h] = v
-                    head[s] = v
-                    slot_of[v] = s
-                    state[v] = _BUCKETED
-                    in_buckets += 1
+                b = np.int64(nd * inv)
+                if dv != np.inf and np.int64(dv * inv) == b:
+                    continue  # already listed in that bucket
+                if b < cur + nb:
+                    s = b & mask
+                    bk[s, cnt[s]] = v
+                    cnt[s] += 1
+                    in_window += 1
+                    if cnt[s] > longest:
+                        longest = cnt[s]
                 else:
-                    okeys, onodes, osize = _heap_push(okeys, onodes, osize, nd, v)
-                    state[v] = _OVERFLOW
-    return dist[goal], parent, settled
+                    osize = _oheap_push(okeys, onodes, osize, nd, v)
+    scal[0] = osize
+    scal[1] = in_window
+    scal[2] = settled
+    scal[3] = mu
+    scal[4] = longest
+    return code, k
+
+
+@njit(cache=True, nogil=True)
+def dial_sweep(
+    half_cost: np.ndarray,
+    offsets: np.ndarray,
+    lengths: np.ndarray,
+    root: int,
+    target: int,
+    delta: float,
+    n_slots: int,
+    dist: np.ndarray,
+    done: np.ndarray,
+    parent: np.ndarray,
+    other: np.ndarray,
+    shared: np.ndarray,
+    me: int,
+):
+    """Exact Dijkstra from ``root`` with a bucket queue of width ``delta`` < the lightest edge.
+
+    Buckets are a circular window of ``n_slots`` (a power of two) slots over the absolute
+    bucket numbers ``[cur, cur + n_slots)``, ``b(d) = floor(d / delta)``; a distance past the
+    window waits in an overflow binary heap. A decrease-key appends the cell to its new
+    bucket only (stale entries are skipped when met, via ``done``), so every list is a plain
+    array that is drained front to back.
+
+    Two modes:
+
+    * ``target >= 0``: stop when ``target`` is settled; returns ``(d(target) or inf, settled)``.
+    * ``target < 0``: one half of a bidirectional search, run concurrently with the other half
+      (``me`` is 0 or 1). Before each bucket it publishes its bucket floor
+      ``shared[TAU + me]`` (a lower bound on every key still queued) and reads the other's;
+      settling ``u`` offers the meet ``dist[u] + other[u]`` (``other`` is the other half's
+      distance array, read while it is written: any value read is inf or the cost of a real
+      path), best published in ``shared[MU + me]``. It stops before bucket ``cur`` when
+      ``tau_me + tau_other > min(mu_me, mu_other)`` or the other half ran out of cells, and
+      returns ``(tau at the stop or inf when its queue ran empty, settled)``. The stop rule
+      only decides when to stop; exactness is certified afterwards by :func:`meet_scan`.
+
+    ``dist`` must be ``inf`` except ``dist[root] = 0``; ``done`` zero; ``parent`` is written
+    for every cell reached.
+    """
+    n_dir = offsets.size
+    cap = 1024
+    bk = np.empty((n_slots, cap), np.int32)
+    cnt = np.zeros(n_slots, np.int64)
+    okeys = np.empty(1024, np.float64)
+    onodes = np.empty(1024, np.int32)
+    inv = 1.0 / delta
+    scal = np.zeros(5)  # overflow size, entries in window, settled, best meet, longest slot
+    scal[3] = np.inf
+    bk[0, 0] = root
+    cnt[0] = 1
+    scal[1] = 1
+    you = 1 - me
+    cur = 0
+    while True:
+        osize = np.int64(scal[0])
+        if scal[1] == 0:
+            if osize == 0:
+                if target < 0:
+                    shared[TAU + me] = np.inf
+                return np.inf, np.int64(scal[2])
+            # the window is empty: jump to the bucket of the lightest overflow entry
+            cur = max(cur, np.int64(okeys[0] * inv))
+        # move overflow entries that the window now covers into their slots
+        while osize > 0 and np.int64(okeys[0] * inv) < cur + n_slots:
+            key, node, osize = _oheap_pop(okeys, onodes, osize)
+            b = np.int64(key * inv)
+            if done[node] or np.int64(dist[node] * inv) != b:
+                continue  # settled, or its distance has since dropped to a lower bucket
+            s = b & (n_slots - 1)
+            if cnt[s] == cap:
+                grown = np.empty((n_slots, 2 * cap), np.int32)
+                grown[:, :cap] = bk
+                bk = grown
+                cap *= 2
+            bk[s, cnt[s]] = node
+            cnt[s] += 1
+            scal[1] += 1
+        scal[0] = osize
+        slot = cur & (n_slots - 1)
+        if target < 0:
+            tau = cur * delta * (1.0 - _TAU_MARGIN)
+            shared[TAU + me] = tau
+            if scal[2] > 0:  # the root is settled: the certificate needs it
+                tau_you = shared[TAU + you]
+                mu = min(scal[3], shared[MU + you])
+                if tau_you == np.inf or tau + tau_you > mu:
+                    return tau, np.int64(scal[2])
+        scal[4] = cnt.max()
+        k = 0
+        while True:
+            code, k = _drain(half_cost, offsets, lengths, dist, done, parent, bk, cnt, okeys, onodes, scal, cur, k, inv, target, other)
+            if code == _BUCKET_DONE:
+                break
+            if code == _TARGET:
+                return dist[target], np.int64(scal[2])
+            if code == _SLOT_FULL:
+                grown = np.empty((n_slots, 2 * cap), np.int32)
+                grown[:, :cap] = bk
+                bk = grown
+                cap *= 2
+            else:
+                grown_k = np.empty(2 * okeys.size, np.float64)
+                grown_n = np.empty(2 * okeys.size, np.int32)
+                grown_k[: okeys.size] = okeys
+                grown_n[: okeys.size] = onodes
+                okeys = grown_k
+                onodes = grown_n
+        if target < 0 and scal[3] < shared[MU + me]:
+            shared[MU + me] = scal[3]
+        scal[1] -= cnt[slot]
+        cnt[slot] = 0
+        cur += 1
+
+
+@njit(cache=True, nogil=True)
+def meet_scan(
+    half_cost: np.ndarray,
+    offsets: np.ndarray,
+    lengths: np.ndarray,
+    dist_f: np.ndarray,
+    done_f: np.ndarray,
+    dist_b: np.ndarray,
+    done_b: np.ndarray,
+    tau_f: float,
+    w_max: float,
+):
+    """Cheapest join of the two settled sets, after both halves of the search have stopped.
+
+    Candidates: a cell settled by both (``dist_f + dist_b``) and an edge ``x -> y`` with ``x``
+    settled forward, ``y`` settled backward and ``dist_f[x] >= tau_f - w_max``
+    (``dist_f + w + dist_b``); ``w_max`` bounds every edge cost.
+
+    Returns ``(cost or inf, x, d)``: the path goes through ``x`` and then ``x + offsets[d]``
+    (``d = -1``: through ``x`` only).
+    """
+    best = np.inf
+    bx = -1
+    bd = -1
+    shell = tau_f - w_max
+    n_dir = offsets.size
+    for x in range(half_cost.size):
+        if not done_f[x]:
+            continue
+        dx = dist_f[x]
+        if done_b[x] and dx + dist_b[x] < best:
+            best = dx + dist_b[x]
+            bx = x
+            bd = -1
+        if dx >= shell:
+            hx = half_cost[x]
+            for d in range(n_dir):
+                y = x + offsets[d]
+                if done_b[y]:
+                    c = dx + lengths[d] * (hx + half_cost[y]) + dist_b[y]
+                    if c < best:
+                        best = c
+                        bx = x
+                        bd = d
+    return best, bx, bd
 
 
 @njit(cache=True, nogil=True)

@@ -8,43 +8,96 @@ Cells with cost ``+inf`` are impassable (buildings); every other cost must be fi
 
 Exactness
 ---------
-Two exact searches are compiled with numba (:mod:`windplan.planning._kernels`); both stop as
-soon as the goal is settled, and both search only the cells of the corridor (cropped to its
-bounding index box, padded with one ``+inf`` layer), which is the largest saving.
+Three exact searches are compiled with numba (:mod:`windplan.planning._kernels`). All search
+only the cells of the corridor (cropped to its bounding index box, padded with one ``+inf``
+layer), which is the largest saving. Below, ``d_s(v)`` and ``d_g(v)`` are the true
+minimum costs from the start ``s`` to ``v`` and from ``v`` to the goal ``g`` (the step cost is
+symmetric, so ``d_g`` is also the distance from ``g``), and ``L = d_s(g)``.
 
-*Bucket Dijkstra* (``method="bucket"``). Let ``w_min = dx * c_min`` where
-``c_min`` is the smallest finite cost in the corridor: every edge costs at least ``w_min``
-(the shortest step is ``dx`` and the mean of two costs is at least ``c_min``). Tentative
-distances go into buckets of width ``delta = w_min (1 - 1e-6) < w_min``, bucket
-``b(d) = floor(d / delta)``; the search drains the lowest non-empty bucket in any order.
-Claim: a cell ``v`` removed from bucket ``i`` carries its true distance ``d*(v)``.
-Induction on removals: let ``u`` be ``v``'s predecessor on a shortest path, then
-``d*(u) = d*(v) - w(u, v) <= d(v) - w_min < (i + 1) delta - delta = i delta``, so ``u`` lies
-in a lower bucket, was removed earlier with its true distance (induction hypothesis) and
-relaxed ``v`` to ``d*(u) + w(u, v) = d*(v)``. Relaxing from bucket ``i`` only produces
+*Bucket Dijkstra* (``method="bucket"``, Dial's algorithm with narrow buckets). Let
+``w_min = dx * c_min`` where ``c_min`` is the smallest finite cost the search may use: every
+edge costs at least ``w_min`` (the shortest step is ``dx`` and the mean of two costs is at
+least ``c_min``). Tentative distances go into buckets of width ``delta = w_min (1 - 1e-6) <
+w_min``, bucket ``b(d) = floor(d / delta)``; the search drains the lowest non-empty bucket in
+any order. A decrease-key appends the cell to its new bucket and leaves the old entry, which
+is skipped when met because the cell is settled by then (its new bucket is lower).
+Claim: a cell ``v`` settled from bucket ``i`` carries its true distance ``d_s(v)``.
+Induction on settlements: let ``u`` be ``v``'s predecessor on a shortest path, then
+``d_s(u) = d_s(v) - w(u, v) <= d(v) - w_min < (i + 1) delta - delta = i delta``, so ``u`` lies
+in a lower bucket, was settled earlier with its true distance (induction hypothesis) and
+relaxed ``v`` to ``d_s(u) + w(u, v) = d_s(v)``. Relaxing from bucket ``i`` only produces
 distances ``>= i delta + w_min > (i + 1) delta``, so a drained bucket never refills and the
 order inside a bucket does not matter. The 1e-6 margin absorbs rounding in ``d / delta`` for
-any bucket number below about 1e9. Buckets are a circular window over the next
-``ceil(w_max / delta) + 2`` buckets (capped); a distance beyond it waits in an overflow heap.
-Every queue operation is O(1) except for overflow entries (e.g. 1e6-cost cells); measured
-here it was nevertheless slower than A* (its list walks are less cache-friendly and it has no
-heuristic), so it serves as an independent exact check. It needs ``c_min > 0`` and refuses
-(``method="auto"`` never picks it) when the buckets to scan would exceed ``MAX_BUCKET_SCANS``.
+any bucket number below about 1e9 (the search refuses beyond ``MAX_BUCKET_SCANS``). Buckets
+are a circular window of at most ``MAX_SLOTS`` slots; a distance beyond it waits in an
+overflow heap until the window reaches its bucket. The search stops when ``g`` is settled.
+A consequence used below, *invariant (I)*: when the search is about to drain bucket ``cur``,
+every cell with ``d_s(x) < tau = cur delta`` is settled (with its true distance). Otherwise
+take such an unsettled ``x`` and the first unsettled cell ``z`` on a shortest path to it; its
+predecessor is settled, so ``z`` is queued at ``d_s(z) <= d_s(x) < tau``, in a bucket below
+``cur``; but those are drained and empty. (``tau`` is shrunk by 1e-12 relative so that the
+rounding of ``d / delta`` cannot break this.)
 
-*A\\** (``method="astar"``, the default) with an indexed binary heap (decrease-key over flat indices) and
+*Bidirectional bucket Dijkstra* (``method="bidir"``, the default). Two such searches run at
+once, one from ``s`` (forward) in the calling thread and one from ``g`` (backward) in a second
+thread; the kernels release the GIL, so on two cores each does about half of the work, and
+the two balls of radius about ``L / 2`` hold fewer cells than one of radius ``L``. Each half
+owns its distance, settled and parent arrays; the only shared data are the cost (read only),
+each half's published bucket floor ``tau`` and best meet ``mu``, and each half reads the other
+half's distance array while it is being written. Racy reads only decide *when to stop*;
+exactness rests on a check done after both threads have been joined:
+
+1. *Join.* With ``tau_f, tau_b`` the two floors at the stop (``inf`` for a half whose queue
+   ran empty), :func:`~windplan.planning._kernels.meet_scan` computes
+   ``M = min( dist_f(x) + dist_b(x)`` over cells settled by both,
+   ``dist_f(x) + w(x, y) + dist_b(y)`` over edges with ``x`` settled forward,
+   ``dist_f(x) >= tau_f - w_max`` and ``y`` settled backward``)``; ``w_max`` bounds every
+   edge cost. Settled distances are exact path costs, so ``M >= L``.
+2. *Claim.* If ``tau_f + tau_b > L`` (in particular if one is ``inf``) then ``M = L``. Take a
+   shortest path ``P``; along it ``d_s + d_g = L``. If ``tau_f = inf`` the forward half settled
+   everything reachable, ``g`` included, and ``g`` is settled backward (a half settles its root
+   before it may stop): a both-settled candidate of cost ``L``. Otherwise let ``x`` be the last
+   cell of ``P`` with ``d_s(x) < tau_f`` (``s`` qualifies: ``tau_f >= delta > 0`` once the root
+   is settled); by (I) it is settled forward. If ``x = g`` it is settled by both, again a
+   candidate of cost ``L``. Else
+   its successor ``y`` has ``d_s(y) >= tau_f``, so ``d_g(y) = L - d_s(y) <= L - tau_f < tau_b``
+   and by (I) for the backward half ``y`` is settled backward; and ``d_s(x) = d_s(y) - w(x, y)
+   >= tau_f - w_max``, so ``(x, y)`` is an edge candidate of cost ``L``. Hence ``M <= L``.
+3. *Certificate.* The code checks ``tau_f + tau_b > M`` (or an ``inf`` floor) on the joined,
+   fully visible arrays; since ``M >= L`` this implies the hypothesis of 2, so ``M`` is the
+   optimum whatever the threads saw while running (``M = inf``: unreachable). The path is
+   the forward parent chain to ``x``, the meet step, and the backward chain from ``y``.
+4. *Why the check passes.* A half stops before a bucket when its queue is empty, when the
+   other's floor reads ``inf``, or when ``tau_me + tau_other > mu`` with ``mu`` the smaller of
+   the two halves' best meets ``dist_me(u) + dist_other(u)`` (``u`` settled by this half).
+   Floors only grow, so a floor read is at most the other's final floor; every value of a
+   distance array is ``inf`` or the cost of a real path, so ``mu >= L`` (aligned 8-byte loads
+   and stores are single instructions on x86-64, so a racy read returns some written value).
+   Thus ``tau_f + tau_b > L`` at the end and 2 gives ``M = L < tau_f + tau_b``. A read that
+   lags only delays the stop. Should the check ever fail, the one-way search is rerun.
+
+*A\\** (``method="astar"``, kept as an independent cross-check) with an indexed binary heap
+(decrease-key over flat indices) and
 ``h(v) = dx * c_min * octile(v, goal)``, where ``octile`` is the obstacle-free 26-connected
 path length in cells (``sqrt3 d3 + sqrt2 (d2 - d3) + (d1 - d2)`` for the sorted offsets
 ``d1 >= d2 >= d3``). ``h`` is consistent: one step ``u -> v`` costs at least
 ``c_min |step| = c_min dx octile(u, v)`` and ``octile`` obeys the triangle inequality (it is a
 shortest-path metric), so ``h(u) <= w(u, v) + h(v)``, and ``h(goal) = 0``. With a consistent
 heuristic A* settles each cell once with its true distance, so the goal's is optimal.
+On the benchmark field (costs 1-4, ``c_min = 1``) it saved about 1 % of the settlements and
+its heap made it about 3x slower per cell than the buckets.
 
-Both are checked against ``MCP_Geometric`` to 1e-9 relative in ``tests/planning``.
+Rounding: the arguments are in exact arithmetic; the margins above keep the bucket and floor
+inequalities true under float64 rounding, and distances differ from scikit-image's only by
+summation order (about 1e-15 relative).
+
+All three are checked against ``MCP_Geometric`` to 1e-9 relative in ``tests/planning``.
 """
 
 from __future__ import annotations
 
 import math
+import threading
 import time
 from dataclasses import dataclass, field
 from typing import Literal
@@ -55,7 +108,7 @@ from windplan.geometry.scene import Box
 from windplan.planning import _kernels
 from windplan.planning.errors import PlanningError
 
-Method = Literal["auto", "bucket", "astar"]
+Method = Literal["auto", "bidir", "bucket", "astar"]
 
 #: The 26 neighbour steps (di, dj, dk), fixed order: the kernels' direction indices.
 STEPS: np.ndarray = np.array(
@@ -65,7 +118,7 @@ STEPS: np.ndarray = np.array(
 _STEP_NORMS: np.ndarray = np.sqrt((STEPS**2).sum(axis=1).astype(float))
 
 #: Largest circular bucket window (slots); beyond it distances wait in the overflow heap.
-MAX_BUCKETS: int = 1 << 20
+MAX_SLOTS: int = 64
 #: Above this many buckets to scan (goal distance estimate / bucket width) the bucket search refuses.
 MAX_BUCKET_SCANS: float = 2e8
 
@@ -84,9 +137,10 @@ class PathResult:
     cost
         Path cost [m x cost unit], the sum of ``|step| * (c_u + c_v) / 2``.
     settled
-        Number of cells the search settled (a measure of work).
+        Number of cells the search settled, both halves together for ``"bidir"`` (a measure
+        of work).
     method
-        ``"bucket"`` or ``"astar"``.
+        The search that ran: ``"bidir"``, ``"bucket"`` or ``"astar"``.
     seconds
         Wall time of the search itself [s].
     """
@@ -179,8 +233,10 @@ def find_path(
         Allowed flight volume [m]: the search may use the cells whose centres lie in this
         closed box (plus the start and goal cells). ``None``: the whole grid.
     method
-        ``"astar"`` (A* with an indexed heap, the fastest measured here), ``"bucket"``
-        (bucket-queue Dijkstra, exact too) or ``"auto"`` (A*).
+        ``"bidir"`` (bidirectional bucket Dijkstra, the two halves on two threads, the
+        fastest measured here), ``"bucket"`` (one-way bucket Dijkstra), ``"astar"`` (A* with
+        an indexed heap) or ``"auto"``: ``"bidir"``, or ``"astar"`` where the cost range would
+        make the buckets too many to scan (``MAX_BUCKET_SCANS``). All are exact.
 
     Returns
     -------
@@ -223,8 +279,9 @@ def find_path(
 
     # Crop to the corridor's index box and pad by one +inf layer (no bounds tests in the kernel).
     sub = c[lo[0] : hi[0] + 1, lo[1] : hi[1] + 1, lo[2] : hi[2] + 1]
-    padded = np.full(tuple(np.asarray(sub.shape) + 2), np.inf)
-    padded[1:-1, 1:-1, 1:-1] = sub
+    half3 = np.full(tuple(np.asarray(sub.shape) + 2), np.inf)
+    inner = half3[1:-1, 1:-1, 1:-1]
+    np.multiply(sub, 0.5, out=inner)
     if corridor is not None and (np.any(inside_lo > lo) or np.any(inside_hi < hi)):
         # The box grew to take in a start or goal cell whose centre is outside the corridor:
         # keep only the corridor cells and those two cells passable.
@@ -234,38 +291,45 @@ def find_path(
             keep[a[0] : b[0] + 1, a[1] : b[1] + 1, a[2] : b[2] + 1] = True
         keep[tuple(s_idx - lo)] = True
         keep[tuple(g_idx - lo)] = True
-        padded[1:-1, 1:-1, 1:-1][~keep] = np.inf
-    pshape = np.asarray(padded.shape, np.int64)
-    half = np.ascontiguousarray(0.5 * padded).ravel()
+        inner[~keep] = np.inf
+    pshape = np.asarray(half3.shape, np.int64)
+    half = half3.ravel()
     strides = np.array([pshape[1] * pshape[2], pshape[2], 1], np.int64)
     offsets = STEPS @ strides
     lengths = dx * _STEP_NORMS
     s_flat = int((s_idx - lo + 1) @ strides)
     g_flat = int((g_idx - lo + 1) @ strides)
 
-    finite = sub[np.isfinite(sub)]
-    c_min = float(finite.min())
-    c_max = float(finite.max())
+    # cost range over the passable cells the search may use (the kept ones)
+    c_min, c_max, mean = (2.0 * float(v) for v in _kernels.finite_stats(inner))
     delta = dx * c_min * (1.0 - 1e-6)
-    n_buckets = int(min(math.ceil(math.sqrt(3.0) * dx * c_max / delta) + 2, MAX_BUCKETS))
-    if method == "auto":
-        method = "astar"
-    if method == "bucket":
-        # buckets scanned ~ goal distance / delta; estimate the distance with the median cost
-        estimate = np.linalg.norm(p_goal - p_start) * float(np.median(finite)) * 1.5 + dx * c_max
+    w_max = math.sqrt(3.0) * dx * c_max * (1.0 + 1e-9)
+    if method in ("auto", "bidir", "bucket"):
+        # buckets scanned ~ goal distance / delta; estimate the distance with the mean cost
+        estimate = np.linalg.norm(p_goal - p_start) * mean * 1.5 + w_max
         if estimate / delta > MAX_BUCKET_SCANS:
-            raise PlanningError(
-                f"the bucket search would scan about {estimate / delta:.2g} buckets (costs span "
-                f"{c_min:.3g} to {c_max:.3g}); use method='astar'"
-            )
+            if method != "auto":
+                raise PlanningError(
+                    f"the bucket search would scan about {estimate / delta:.2g} buckets (costs span "
+                    f"{c_min:.3g} to {c_max:.3g}); use method='astar'"
+                )
+            method = "astar"
+        elif method == "auto":
+            method = "bidir"
     elif method != "astar":
-        raise PlanningError(f"unknown search method {method!r}; use 'auto', 'bucket' or 'astar'")
+        raise PlanningError(f"unknown search method {method!r}; use 'auto', 'bidir', 'bucket' or 'astar'")
+    n_slots = 1 << max(1, math.ceil(math.log2(min(math.ceil(w_max / delta) + 2, MAX_SLOTS))))
 
     t0 = time.perf_counter()
-    if method == "bucket":
-        total, parent, settled = _kernels.bucket_search(half, offsets, lengths, s_flat, g_flat, delta, n_buckets)
+    if s_flat == g_flat:
+        total, flat, settled = 0.0, [s_flat], 1
+    elif method == "bidir":
+        total, flat, settled = _bidirectional(half, offsets, lengths, s_flat, g_flat, delta, n_slots, w_max)
+    elif method == "bucket":
+        total, flat, settled = _one_way(half, offsets, lengths, s_flat, g_flat, delta, n_slots)
     else:
         total, parent, settled = _kernels.astar_search(half, offsets, STEPS, lengths, s_flat, g_flat, pshape, dx * c_min)
+        flat = _trace(parent, offsets, g_flat, s_flat)[::-1] if np.isfinite(total) else []
     seconds = time.perf_counter() - t0
     if not np.isfinite(total):
         raise PlanningError(
@@ -273,16 +337,112 @@ def find_path(
             + (" inside the corridor" if corridor is not None else "")
             + ": every route is blocked by impassable cells"
         )
-    flat = [g_flat]
-    node = g_flat
-    while node != s_flat:
-        node -= int(offsets[parent[node]])
-        flat.append(node)
-    flat_arr = np.asarray(flat[::-1], np.int64)
+    flat_arr = np.asarray(flat, np.int64)
     cells = np.stack([flat_arr // strides[0], (flat_arr // strides[1]) % pshape[1], flat_arr % pshape[2]], axis=1)
     cells = cells - 1 + lo
     points = org + (cells + 0.5) * dx
     return PathResult(cells=cells, points=points, cost=float(total), settled=int(settled), method=method, seconds=seconds)
+
+
+def _trace(parent: np.ndarray, offsets: np.ndarray, node: int, root: int) -> list[int]:
+    """Flat indices from ``node`` back to ``root`` along the parent directions."""
+    out = [node]
+    while node != root:
+        node -= int(offsets[parent[node]])
+        out.append(node)
+    return out
+
+
+def _one_way(
+    half: np.ndarray, offsets: np.ndarray, lengths: np.ndarray, s: int, g: int, delta: float, n_slots: int
+) -> tuple[float, list[int], int]:
+    """One-way bucket search from ``s`` until ``g`` is settled.
+
+    Returns ``(cost or inf, flat indices from s to g, cells settled)``.
+    """
+    dist = np.full(half.size, np.inf)
+    dist[s] = 0.0
+    parent = np.empty(half.size, np.int8)  # read only along the goal's chain, all written
+    done = np.zeros(half.size, np.uint8)
+    # ``dist`` stands in for the other half's distances and ``shared``: unused in this mode
+    total, settled = _kernels.dial_sweep(half, offsets, lengths, s, g, delta, n_slots, dist, done, parent, dist, np.zeros(4), 0)
+    flat = _trace(parent, offsets, g, s)[::-1] if np.isfinite(total) else []
+    return float(total), flat, int(settled)
+
+
+def _bidirectional(
+    half: np.ndarray,
+    offsets: np.ndarray,
+    lengths: np.ndarray,
+    s: int,
+    g: int,
+    delta: float,
+    n_slots: int,
+    w_max: float,
+) -> tuple[float, list[int], int]:
+    """Both halves of the bidirectional bucket search at once, then the certified join.
+
+    The backward half runs in a second thread (the kernels release the GIL); see the module
+    docstring for why the racy reads between them cannot make the result inexact.
+
+    Returns ``(cost or inf, flat indices from s to g, cells settled by both halves)``.
+    """
+    n = half.size
+    # Each half initialises its own arrays in its own thread; the barrier makes sure that
+    # neither reads the other's distances before they exist.
+    dist_f = np.empty(n)
+    dist_b = np.empty(n)
+    done_f = np.empty(n, np.uint8)
+    done_b = np.empty(n, np.uint8)
+    parent_f = np.empty(n, np.int8)  # read only along settled cells' chains, all written
+    parent_b = np.empty(n, np.int8)
+    shared = np.array([0.0, 0.0, np.inf, np.inf])  # tau_f, tau_b, mu_f, mu_b
+    ready = threading.Barrier(2)
+    back: list[tuple[float, int] | BaseException] = []
+
+    def half_search(root: int, me: int, dist: np.ndarray, done: np.ndarray, parent: np.ndarray, other: np.ndarray):
+        _kernels.fill(dist, np.inf)
+        dist[root] = 0.0
+        done[:] = 0
+        ready.wait()
+        return _kernels.dial_sweep(half, offsets, lengths, root, -1, delta, n_slots, dist, done, parent, other, shared, me)
+
+    def backward() -> None:
+        try:
+            back.append(half_search(g, 1, dist_b, done_b, parent_b, dist_f))
+        except BaseException as exc:  # handed to the caller below
+            ready.abort()
+            back.append(exc)
+
+    worker = threading.Thread(target=backward, name="windplan-backward-search")
+    worker.start()
+    try:
+        tau_f, settled_f = half_search(s, 0, dist_f, done_f, parent_f, dist_b)
+    except BaseException:
+        ready.abort()
+        worker.join()
+        if back and isinstance(back[0], BaseException):
+            raise back[0]  # the backward half failed first; that is the error to report
+        raise
+    worker.join()
+    if isinstance(back[0], BaseException):
+        raise back[0]
+    tau_b, settled_b = back[0]
+    total, x, d = _kernels.meet_scan(half, offsets, lengths, dist_f, done_f, dist_b, done_b, tau_f, w_max)
+    settled = int(settled_f + settled_b)
+    # The certificate of the module docstring. It cannot fail (the stop rule implies it), but
+    # the answer is only proven optimal with it, so a failure falls back to the one-way search.
+    if not (tau_f == np.inf or tau_b == np.inf or tau_f + tau_b > total):  # pragma: no cover
+        total, flat, more = _one_way(half, offsets, lengths, s, g, delta, n_slots)
+        return total, flat, settled + more
+    if not np.isfinite(total):
+        return np.inf, [], settled
+    forward = _trace(parent_f, offsets, x, s)[::-1]
+    if d < 0:  # the halves meet in the cell x
+        flat = forward + _trace(parent_b, offsets, x, g)[1:]
+    else:  # ... or across the edge from x to its neighbour in direction d
+        flat = forward + _trace(parent_b, offsets, x + int(offsets[d]), g)
+    return float(total), flat, settled
 
 
 def path_cost(cost: np.ndarray, cells: np.ndarray, *, dx: float) -> float:
