@@ -5,15 +5,15 @@ from windplan.geometry import Box, GeometryError
 from windplan.geometry.windtunnel import Cylinder, named_scene, primitive_scene, scenario1, scenario2, variant
 
 
-def test_scenario1_has_a_tiered_tower_and_a_lower_block():
-    scene = scenario1()
-    assert scene.shape == (100, 60, 60) and scene.extent == pytest.approx((5.0, 3.0, 3.0))
+@pytest.mark.parametrize("dx", [0.1, 0.05, 0.025])
+def test_scenario1_has_a_tiered_tower_and_a_lower_block(dx):
+    scene = scenario1(dx)
+    assert scene.shape == tuple(round(e / dx) for e in (5.0, 3.0, 3.0)) and scene.extent == pytest.approx((5.0, 3.0, 3.0))
     heights = scene.heightmap()
     tower = scene.index_of((1.4, 1.8, 0.1))[:2]
     block = scene.index_of((2.4, 1.1, 0.1))[:2]
     assert heights[tower] == pytest.approx(2.2) and heights[block] == pytest.approx(1.5)
     # Both are 0.5 m wide at the base; the tower narrows to 0.4 m and 0.3 m (setbacks).
-    dx = scene.dx
     widths = [scene.occupancy[tower[0], :, scene.index_of((1.4, 1.8, z))[2]].sum() * dx for z in (0.5, 1.3, 2.0)]
     assert widths == pytest.approx([0.5, 0.4, 0.3])
     assert scene.occupancy[block[0], :, scene.index_of((2.4, 1.1, 1.4))[2]].sum() * dx == pytest.approx(0.5)
@@ -21,7 +21,7 @@ def test_scenario1_has_a_tiered_tower_and_a_lower_block():
 
 
 def test_scenario2_is_a_staggered_grid_of_identical_cylinders():
-    scene = scenario2()
+    scene = scenario2(0.05)
     cyls = scene.source["cylinders"]
     assert len(cyls) == 12 and {c["radius"] for c in cyls} == {0.15} and {c["height"] for c in cyls} == {1.5}
     ys_first = sorted(c["centre"][1] for c in cyls if c["centre"][0] == 1.0)

@@ -40,6 +40,15 @@ from windplan.geometry.scene import Box, Scene, check_positive, extrude, grid_sh
 TUNNEL_EXTENT: tuple[float, float, float] = (5.0, 3.0, 3.0)
 """Domain size [m] of the wind-tunnel scenes along x, y, z."""
 
+PLANNING_DX: float = 0.1
+"""Default spacing [m] of the tunnel scenes: 50 x 30 x 30 cells. A cell is about the size of a
+Crazyflie with its prop guards, a CFD run of the scene takes minutes on a CPU, and the
+spacing is close to the training data's tunnel cells (0.125 m)."""
+
+# Solids fill the cells whose centre lies in [lo, hi); a centre exactly on a face (common:
+# 5 cm setbacks on a 10 cm grid) must land on the same side whatever the rounding.
+_ON_FACE = 1e-9
+
 
 @dataclass(frozen=True)
 class Cylinder:
@@ -82,8 +91,10 @@ def primitive_scene(
     everything = (slice(None), slice(None))
     for k, box in enumerate(boxes):
         _check_inside(box, scene_box, f"box {k}")
-        mask = ((xs >= box.lo[0]) & (xs < box.hi[0]))[:, None] & ((ys >= box.lo[1]) & (ys < box.hi[1]))[None, :]
-        extrude(occ, everything, mask, zs, dx, box.lo[2], box.hi[2], name=f"box {k} of {name}")
+        inx = (xs >= box.lo[0] - _ON_FACE) & (xs < box.hi[0] - _ON_FACE)
+        iny = (ys >= box.lo[1] - _ON_FACE) & (ys < box.hi[1] - _ON_FACE)
+        extrude(occ, everything, inx[:, None] & iny[None, :], zs, dx, box.lo[2] - _ON_FACE, box.hi[2] - _ON_FACE,
+                name=f"box {k} of {name}")
     for k, cyl in enumerate(cylinders):
         r = check_positive(f"cylinder {k} radius", cyl.radius)
         check_positive(f"cylinder {k} height", cyl.height)
@@ -139,12 +150,12 @@ def scenario2_solids(
     ]
 
 
-def scenario1(dx: float = 0.05) -> Scene:
+def scenario1(dx: float = PLANNING_DX) -> Scene:
     """Scenario 1 of the paper: a tiered 2.2 m tower and a 1.5 m block of stacked boxes."""
     return primitive_scene("scenario1", dx, boxes=scenario1_solids())
 
 
-def scenario2(dx: float = 0.05) -> Scene:
+def scenario2(dx: float = PLANNING_DX) -> Scene:
     """Scenario 2 of the paper: an offset (staggered) grid of identical circular cylinders."""
     return primitive_scene("scenario2", dx, cylinders=scenario2_solids())
 
@@ -153,7 +164,7 @@ SCENES: dict[str, Callable[[float], Scene]] = {"scenario1": scenario1, "scenario
 """Built-in named scenes: name -> builder taking the grid spacing dx [m]."""
 
 
-def variant(name: str, seed: int, dx: float = 0.05, extent: tuple[float, float, float] = TUNNEL_EXTENT) -> Scene:
+def variant(name: str, seed: int, dx: float = PLANNING_DX, extent: tuple[float, float, float] = TUNNEL_EXTENT) -> Scene:
     """A random variant of a built-in scene, for training data (the same ``seed`` gives the same scene).
 
     ``scenario1``: both obstacles shifted by up to 0.3 m in x and y, heights scaled by 0.8 to 1.1.
@@ -176,7 +187,7 @@ def variant(name: str, seed: int, dx: float = 0.05, extent: tuple[float, float, 
     return scene.with_occupancy(scene.occupancy, source=dict(scene.source, variant_of=name, seed=int(seed)))
 
 
-def named_scene(name: str, dx: float = 0.05) -> Scene:
+def named_scene(name: str, dx: float = PLANNING_DX) -> Scene:
     """Build a built-in scene by name (``scenario1`` or ``scenario2``)."""
     try:
         builder = SCENES[name]
