@@ -7,9 +7,13 @@ buildings); ``--obstacle-cost 1e6`` reproduces the notes' finite obstacles inste
 
 Run::
 
-    python bench/planner.py                 # 64x64x20, 128x128x40, 256x256x80
-    python bench/planner.py --sizes 256 --repeat 3
+    python bench/planner.py                  # 64x64x20, 128x128x40, 256x256x80, every method
+    python bench/planner.py --sizes 256 --repeat 3 --methods bidir
     python bench/planner.py --first-call     # also time a fresh process's first call (numba cache)
+
+Wall time is the figure of merit (``bidir`` runs its two halves on two threads); CPU time sums
+all threads. On a machine shared with other jobs the wall times of both sides grow with the
+load average, which is printed first.
 """
 
 from __future__ import annotations
@@ -52,22 +56,27 @@ def endpoints(shape: tuple[int, int, int]) -> tuple[tuple[int, int, int], tuple[
     return (1, 1, 1), (shape[0] - 2, shape[1] - 2, 1)
 
 
+METHODS = ("bidir", "bucket", "astar")
+
+
 def run_windplan(cost: np.ndarray, s: tuple[int, int, int], g: tuple[int, int, int], method: str = "auto"):
+    """``(wall [s], CPU [s] of all threads, PathResult)`` of one ``find_path`` call."""
     from windplan.planning import find_path
 
-    t0 = time.process_time()
+    t0, c0 = time.perf_counter(), time.process_time()
     res = find_path(cost, np.add(s, 0.5), np.add(g, 0.5), dx=1.0, method=method)  # type: ignore[arg-type]
-    return time.process_time() - t0, res
+    return time.perf_counter() - t0, time.process_time() - c0, res
 
 
 def run_skimage(cost: np.ndarray, s: tuple[int, int, int], g: tuple[int, int, int]):
+    """``(wall [s], CPU [s], optimum)`` of ``MCP_Geometric`` with its traceback."""
     from skimage.graph import MCP_Geometric
 
-    t0 = time.process_time()
+    t0, c0 = time.perf_counter(), time.process_time()
     mcp = MCP_Geometric(cost)
     cum, _ = mcp.find_costs(starts=[s], ends=[g])
-    path = mcp.traceback(g)
-    return time.process_time() - t0, float(cum[g]), path
+    mcp.traceback(g)
+    return time.perf_counter() - t0, time.process_time() - c0, float(cum[g])
 
 
 def first_call(size: int, obstacle_cost: float) -> None:
@@ -79,17 +88,17 @@ def first_call(size: int, obstacle_cost: float) -> None:
     cost = bench_field(SHAPES[size], obstacle_cost=obstacle_cost)
     s, g = endpoints(cost.shape)
     t2 = time.perf_counter()
-    find_path(cost, np.add(s, 0.5), np.add(g, 0.5), dx=1.0)
+    res = find_path(cost, np.add(s, 0.5), np.add(g, 0.5), dx=1.0)
     t3 = time.perf_counter()
-    print(f"fresh process, {SHAPES[size]}: import {t1 - t0:.2f} s, first find_path {t3 - t2:.2f} s")
+    print(f"fresh process, {SHAPES[size]}: import {t1 - t0:.2f} s, first find_path {t3 - t2:.2f} s ({res.method})")
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--sizes", type=int, nargs="+", default=[64, 128, 256], choices=sorted(SHAPES))
-    ap.add_argument("--repeat", type=int, default=1, help="best of this many runs per method")
+    ap.add_argument("--repeat", type=int, default=1, help="best of this many runs per method (by wall time)")
     ap.add_argument("--obstacle-cost", type=float, default=np.inf)
-    ap.add_argument("--method", default="auto", choices=["auto", "bucket", "astar"])
+    ap.add_argument("--methods", nargs="+", default=list(METHODS), choices=METHODS)
     ap.add_argument("--first-call", action="store_true", help="also time a fresh process's first call")
     ap.add_argument("--child", type=int, help=argparse.SUPPRESS)  # the fresh process itself
     args = ap.parse_args()
@@ -99,23 +108,33 @@ def main() -> None:
 
     # warm the numba functions (compile or load the cache) outside the timings
     warm = bench_field((16, 16, 8))
-    run_windplan(warm, (1, 1, 1), (14, 14, 1), args.method)
-    print(f"{'grid':>12} {'windplan [s]':>13} {'skimage [s]':>12} {'speed-up':>9} {'settled':>8}  method  optimum")
+    for method in args.methods:
+        run_windplan(warm, (1, 1, 1), (14, 14, 1), method)
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    print(f"{os.cpu_count()} CPUs, load average {load:.1f}; best of {args.repeat} by wall time; "
+          "CPU = all threads; speed-up = skimage wall / wall")
+    print(f"{'grid':>12} {'method':>8} {'wall [s]':>9} {'CPU [s]':>8} {'speed-up':>9} {'settled':>8}  optimum")
     for size in args.sizes:
         shape = SHAPES[size]
         cost = bench_field(shape, obstacle_cost=args.obstacle_cost)
         s, g = endpoints(shape)
-        ours = [run_windplan(cost, s, g, args.method) for _ in range(args.repeat)]
-        theirs = [run_skimage(cost, s, g) for _ in range(args.repeat)]
-        t_ours, res = min(ours, key=lambda r: r[0])
-        t_sk, sk_cost, _ = min(theirs, key=lambda r: r[0])
-        rel = abs(res.cost - sk_cost) / sk_cost
-        assert rel < 1e-9, f"optimum differs: windplan {res.cost!r}, skimage {sk_cost!r} (rel {rel:.2e})"
-        frac = res.settled / cost.size
-        print(
-            f"{'x'.join(map(str, shape)):>12} {t_ours:13.3f} {t_sk:12.3f} {t_sk / t_ours:8.1f}x "
-            f"{frac:7.0%}  {res.method:6}  {res.cost:.10g} (rel diff {rel:.1e})"
-        )
+        theirs, ours = [], {m: [] for m in args.methods}
+        for _ in range(args.repeat):  # interleaved, so that load changes hit every method alike
+            theirs.append(run_skimage(cost, s, g))
+            for method in args.methods:
+                ours[method].append(run_windplan(cost, s, g, method))
+        t_sk, c_sk, sk_cost = min(theirs)
+        grid = "x".join(map(str, shape))
+        print(f"{grid:>12} {'skimage':>8} {t_sk:9.3f} {c_sk:8.3f} {1.0:8.1f}x {'':>8}  {sk_cost:.10g}")
+        for method, runs in ours.items():
+            t, c, res = min(runs, key=lambda r: r[0])
+            for _, _, r in runs:
+                rel = abs(r.cost - sk_cost) / sk_cost
+                assert rel < 1e-9, f"{method}: optimum differs, {r.cost!r} vs skimage {sk_cost!r} (rel {rel:.2e})"
+            print(
+                f"{grid:>12} {res.method:>8} {t:9.3f} {c:8.3f} {t_sk / t:8.1f}x {res.settled / cost.size:8.0%}  "
+                f"{res.cost:.10g} (rel diff {abs(res.cost - sk_cost) / sk_cost:.1e})"
+            )
     if args.first_call:
         for size in args.sizes:
             cmd = [sys.executable, os.path.abspath(__file__), "--child", str(size), "--obstacle-cost", str(args.obstacle_cost)]

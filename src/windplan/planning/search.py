@@ -388,22 +388,23 @@ def _bidirectional(
     Returns ``(cost or inf, flat indices from s to g, cells settled by both halves)``.
     """
     n = half.size
-    # Each half initialises its own arrays in its own thread; the barrier makes sure that
-    # neither reads the other's distances before they exist.
+    # Each half fills its own distance array in its own thread (page faults in parallel); the
+    # barrier makes sure that neither reads the other's distances before they are filled.
     dist_f = np.empty(n)
     dist_b = np.empty(n)
-    done_f = np.empty(n, np.uint8)
-    done_b = np.empty(n, np.uint8)
+    done_f = np.zeros(n, np.uint8)  # zeroed pages come from the OS on first touch, for free
+    done_b = np.zeros(n, np.uint8)
     parent_f = np.empty(n, np.int8)  # read only along settled cells' chains, all written
     parent_b = np.empty(n, np.int8)
     shared = np.array([0.0, 0.0, np.inf, np.inf])  # tau_f, tau_b, mu_f, mu_b
     ready = threading.Barrier(2)
     back: list[tuple[float, int] | BaseException] = []
 
-    def half_search(root: int, me: int, dist: np.ndarray, done: np.ndarray, parent: np.ndarray, other: np.ndarray):
+    def half_search(
+        root: int, me: int, dist: np.ndarray, done: np.ndarray, parent: np.ndarray, other: np.ndarray
+    ) -> tuple[float, int]:
         _kernels.fill(dist, np.inf)
         dist[root] = 0.0
-        done[:] = 0
         ready.wait()
         return _kernels.dial_sweep(half, offsets, lengths, root, -1, delta, n_slots, dist, done, parent, other, shared, me)
 
