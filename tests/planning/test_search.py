@@ -44,6 +44,7 @@ def test_optimum_in_corridor_matches_skimage(seed, method, make_field):
     res = find_path(cost, np.add(s, 0.5), np.add(g, 0.5), dx=1.0, corridor=corridor, method=method)
     assert res.cost == pytest.approx(expected, rel=1e-9)
     assert np.all(res.cells >= lo) and np.all(res.cells <= hi)
+    check_path(res, masked, 1.0, s, g)
     # the corridor can only make the path dearer
     assert res.cost >= oracle(cost, s, g) - 1e-9
 
@@ -177,3 +178,47 @@ def test_path_cost_checks_and_polyline():
         path_cost(cost, np.array([[0, 0, 0], [2, 0, 0]]), dx=1.0)
     pts = np.array([[0.5, 0.5, 0.5], [4.5, 0.5, 0.5]])
     assert polyline_cost(cost, pts, dx=1.0) == pytest.approx(8.0)
+
+
+@pytest.mark.parametrize("late", [0, 1])
+def test_bidirectional_with_one_half_starting_late(late, monkeypatch, make_field):
+    """The stop rule reads the other half's progress while it runs: a half that is held back
+    (as on a loaded machine) only shifts work to the other half, never changes the optimum."""
+    import time as _time
+
+    from windplan.planning import _kernels
+
+    real = _kernels.dial_sweep
+
+    def delayed(*args):
+        if args[4] < 0 and args[-1] == late:  # bidirectional mode, the half to hold back
+            _time.sleep(0.05)
+        return real(*args)
+
+    monkeypatch.setattr(_kernels, "dial_sweep", delayed)
+    cost = make_field((18, 15, 8), 31, blocked=0.15)
+    s, g = (0, 0, 0), (17, 14, 7)
+    res = find_path(cost, np.add(s, 0.5), np.add(g, 0.5), dx=1.0, method="bidir")
+    assert res.cost == pytest.approx(oracle(cost, s, g), rel=1e-9)
+    check_path(res, cost, 1.0, s, g)
+
+
+def test_bidirectional_falls_back_when_uncertified(monkeypatch, make_field):
+    """Halves that report floors too low to certify the join make the planner rerun one way."""
+    from windplan.planning import _kernels
+
+    real = _kernels.dial_sweep
+    modes = []
+
+    def low_floors(*args):
+        out = real(*args)
+        modes.append(args[4] < 0)
+        return (0.0, out[1]) if args[4] < 0 else out
+
+    monkeypatch.setattr(_kernels, "dial_sweep", low_floors)
+    cost = make_field((12, 10, 6), 32)
+    s, g = (0, 0, 0), (11, 9, 5)
+    res = find_path(cost, np.add(s, 0.5), np.add(g, 0.5), dx=1.0, method="bidir")
+    assert sorted(modes) == [False, True, True]  # both halves, then the one-way rerun
+    assert res.cost == pytest.approx(oracle(cost, s, g), rel=1e-9)
+    check_path(res, cost, 1.0, s, g)

@@ -433,7 +433,7 @@ def _bidirectional(
     settled = int(settled_f + settled_b)
     # The certificate of the module docstring. It cannot fail (the stop rule implies it), but
     # the answer is only proven optimal with it, so a failure falls back to the one-way search.
-    if not (tau_f == np.inf or tau_b == np.inf or tau_f + tau_b > total):  # pragma: no cover
+    if not (tau_f == np.inf or tau_b == np.inf or tau_f + tau_b > total):
         total, flat, more = _one_way(half, offsets, lengths, s, g, delta, n_slots)
         return total, flat, settled + more
     if not np.isfinite(total):
