@@ -20,3 +20,5 @@ goal: null
 inflow:
   z0: 0.5               # [m] roughness length
   z_ref: 10.0           # [m] height where the profile equals `speed`
+proximity_sigma_m: 8.0    # [m] width of the challenge's obstacle-proximity kernel
+clearance_m: 2.0          # [m] kept from buildings and the floor

@@ -15,3 +15,5 @@ goal: null
 inflow:
   z0: 0.1
   z_ref: 10.0
+proximity_sigma_m: 8.0    # [m] width of the challenge's obstacle-proximity kernel
+clearance_m: 2.0          # [m] kept from buildings and the floor

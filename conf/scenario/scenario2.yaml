@@ -16,3 +16,5 @@ goal: [3.4, 2.4, 0.8]
 inflow:
   z0: 0.002             # [m] roughness length
   z_ref: 1.0            # [m] height where the profile equals `speed`
+proximity_sigma_m: 0.15   # [m] width of the challenge's obstacle-proximity kernel
+clearance_m: 0.1          # [m] vehicle radius with prop guards plus a margin

@@ -1,0 +1,250 @@
+"""``python plan.py``: wind-aware plans for a scenario from surrogate, CFD or flow-naive costs.
+
+Every plan is also judged on the **CFD** challenge field when one is available: its path
+cost there and its regret against the CFD-informed plan,
+``regret = C_cfd(plan) / C_cfd(cfd plan) - 1`` (0 for the CFD plan; the planner's search is
+exact on the same clearance-inflated cost, so no plan beats it).
+
+Everything is computed before anything is written, so a bad input (an end point in a
+building or outside the corridor, an unreachable goal, NaN in a field, negative weights, a
+checkpoint that does not fit the scene) stops with a clear error and leaves no plan files.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import logging
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from omegaconf import DictConfig, OmegaConf
+
+from windplan.challenge import ChallengeWeights, flight_challenge, no_fly_zone
+from windplan.geometry import Box, GeometryError, Scene
+from windplan.planning import Plan, PlanningError, pack_poly4d, path_cost, plan_flight, polyline_cost
+from windplan.tasks.scenes import build_scene, corridor_of
+
+log = logging.getLogger(__name__)
+
+SOURCES = ("surrogate", "cfd", "naive")
+
+
+class PlanTaskError(ValueError):
+    """A plan request that cannot be served (names what is wrong and how to fix it)."""
+
+
+@dataclass
+class Case:
+    """One planning source: its wind field (None for naive), challenge field and plan."""
+
+    source: str
+    flow: np.ndarray | None
+    weights: ChallengeWeights
+    challenge: np.ndarray
+    plan: Plan | None = None
+
+
+def selected_sources(cfg: DictConfig) -> list[str]:
+    """``compare=true``: all three; ``source=X``: X; neither: the shipped default, surrogate and naive."""
+    if cfg.compare:
+        return list(SOURCES)
+    if cfg.source is None:
+        return ["surrogate", "naive"]
+    if cfg.source not in SOURCES:
+        raise PlanTaskError(f"unknown source {cfg.source!r}; choose one of {SOURCES} or compare=true")
+    return [cfg.source]
+
+
+def cfd_flow(cfg: DictConfig, scene: Scene, speed: float, wind_from_deg: float) -> np.ndarray:
+    """The CFD wind of the scene: the cached flow shard ``cfd_flow``, checked against the scene and wind."""
+    from windplan.cfd.shards import ShardError, iter_samples
+
+    path = Path(cfg.cfd_flow)
+    if not path.exists():
+        raise PlanTaskError(
+            f"no CFD flow for {scene.name} at {path}; compute it with `python simulate.py scenario={cfg.scenario.name} "
+            f"speed={speed:g} wind_from_deg={wind_from_deg:g}` and pass cfd_flow=<run dir>/flow.h5")
+    try:
+        (sample,) = list(iter_samples(path))[:1]
+    except (ShardError, ValueError) as exc:
+        raise PlanTaskError(f"cannot read the CFD flow {path}: {exc}") from exc
+    attrs = sample.attrs
+    if tuple(attrs["grid"]) != scene.shape or not np.isclose(attrs["dx"], scene.dx):
+        raise PlanTaskError(f"the CFD flow {path} is on a {tuple(attrs['grid'])} grid at dx={attrs['dx']} m, "
+                            f"the scene on {scene.shape} at dx={scene.dx} m")
+    if not np.array_equal(sample.occupancy, scene.occupancy):
+        raise PlanTaskError(f"the CFD flow {path} was computed for other buildings than scene {scene.name}")
+    if not (np.isclose(attrs["speed"], speed, atol=1e-6) and np.isclose(attrs["wind_from_deg"] % 360,
+                                                                         wind_from_deg % 360, atol=1e-6)):
+        raise PlanTaskError(f"the CFD flow {path} is for {attrs['speed']} m/s from {attrs['wind_from_deg']} deg, "
+                            f"the plan asks for {speed} m/s from {wind_from_deg} deg")
+    return sample.fields
+
+
+def surrogate_flow(cfg: DictConfig, scene: Scene, speed: float, wind_from_deg: float) -> np.ndarray:
+    """The surrogate's prediction of the scene's wind, from the checkpoint ``checkpoint``."""
+    from windplan.model.inference import SurrogateError, load_surrogate
+
+    path = Path(cfg.checkpoint)
+    if not path.exists():
+        raise PlanTaskError(f"no surrogate checkpoint at {path}; train one with `python train.py` or pass checkpoint=...")
+    try:
+        return load_surrogate(path).predict(scene, speed, wind_from_deg)
+    except SurrogateError as exc:
+        raise PlanTaskError(f"the surrogate {path} cannot serve scene {scene.name}: {exc}") from exc
+
+
+def challenge_field(flow: np.ndarray | None, scene: Scene, weights: ChallengeWeights) -> np.ndarray:
+    """Flight challenge on the scene; a flow-naive case (``flow`` None) sees still air."""
+    if flow is None:
+        flow = np.zeros((4, *scene.shape), dtype=np.float32)
+    return flight_challenge(flow[:3], flow[3], scene.occupancy, scene.dx, weights)
+
+
+def _point(value: Any, name: str) -> tuple[float, float, float]:
+    if value is None:
+        raise PlanTaskError(f"{name} is not set: give {name}=[x,y,z] in metres")
+    p = tuple(float(v) for v in value)
+    if len(p) != 3 or not all(np.isfinite(p)):
+        raise PlanTaskError(f"{name} must be three finite coordinates [m], got {list(value)}")
+    return p  # type: ignore[return-value]
+
+
+def _check_endpoint(p: tuple[float, float, float], name: str, scene: Scene, corridor: Box | None) -> None:
+    try:
+        idx = scene.index_of(p)
+    except GeometryError as exc:
+        raise PlanTaskError(f"{name} {p}: {exc}") from None
+    if scene.occupancy[idx]:
+        raise PlanTaskError(f"{name} {p} is inside a building")
+    if corridor is not None and not corridor.contains(np.asarray(p)):
+        raise PlanTaskError(f"{name} {p} lies outside the corridor {corridor.as_dict()}")
+
+
+def compute(cfg: DictConfig) -> tuple[Scene, Box | None, list[Case], list[dict[str, Any]], Any]:
+    """Plan every selected source and judge it on the CFD field; writes nothing."""
+    spec = OmegaConf.to_container(cfg.scenario, resolve=True)
+    scene = build_scene(spec)
+    corridor = corridor_of(spec)
+    start, goal = _point(cfg.start, "start"), _point(cfg.goal, "goal")
+    for name, p in (("start", start), ("goal", goal)):
+        _check_endpoint(p, name, scene, corridor)
+    speed, wind_from = float(cfg.speed), float(cfg.wind_from_deg)
+    weight_spec = {k: v for k, v in OmegaConf.to_container(cfg.challenge, resolve=True).items() if k != "no_fly_quantile"}
+    try:
+        informed = ChallengeWeights(**weight_spec)
+    except (TypeError, ValueError) as exc:
+        raise PlanTaskError(f"bad challenge weights {weight_spec}: {exc}") from exc
+    sources = selected_sources(cfg)
+    cfd = None
+    if "cfd" in sources or cfg.judge_on_cfd:
+        try:
+            cfd = cfd_flow(cfg, scene, speed, wind_from)
+        except PlanTaskError:
+            if "cfd" in sources:
+                raise
+            log.warning("no usable CFD flow at %s: plans are not judged on the CFD field", cfg.cfd_flow)
+    cases: list[Case] = []
+    for source in sources:
+        flow = {"cfd": cfd, "naive": None}.get(source) if source != "surrogate" else surrogate_flow(cfg, scene, speed, wind_from)
+        weights = informed.with_(w1=0.0, w4=0.0) if source == "naive" else informed
+        try:
+            cases.append(Case(source, flow, weights, challenge_field(flow, scene, weights)))
+        except ValueError as exc:
+            raise PlanTaskError(f"the {source} field cannot make a challenge field: {exc}") from exc
+    planner = OmegaConf.to_container(cfg.planner, resolve=True)
+    provenance = {"scenario": scene.name, "speed": speed, "wind_from_deg": wind_from}
+    for case in cases:
+        try:
+            case.plan = plan_flight(case.challenge, scene.occupancy, start, goal, dx=scene.dx, origin=scene.origin,
+                                    corridor=corridor, weights=case.weights.as_dict(),
+                                    source=dict(provenance, source=case.source,
+                                                checkpoint=str(cfg.checkpoint) if case.source == "surrogate" else None),
+                                    **planner)
+        except PlanningError as exc:
+            raise PlanTaskError(f"{case.source} plan: {exc}") from exc
+    rows = comparison(cases, scene, cfd, informed)
+    conservative = np.maximum.reduce([c.challenge for c in cases])
+    nofly = no_fly_zone(conservative, scene.occupancy, dx=scene.dx, origin=scene.origin,
+                        quantile=cfg.challenge.no_fly_quantile,
+                        meta={"scenario": scene.name, "sources": [c.source for c in cases],
+                              "rule": "max over sources of the challenge, above the quantile over fluid cells"})
+    return scene, corridor, cases, rows, nofly
+
+
+def comparison(cases: list[Case], scene: Scene, cfd: np.ndarray | None, informed: ChallengeWeights) -> list[dict[str, Any]]:
+    """One row per plan: length, flight time, own cost, and cost and regret on the CFD challenge field."""
+    f_cfd = challenge_field(cfd, scene, informed) if cfd is not None else None
+    rows = []
+    for case in cases:
+        plan = case.plan
+        assert plan is not None
+        t, pos = plan.trajectory.sample(0.02)
+        row: dict[str, Any] = {
+            "source": case.source,
+            "path_length_m": float(np.linalg.norm(np.diff(pos, axis=0), axis=1).sum()),
+            "flight_time_s": float(plan.trajectory.duration),
+            "cost_own_field": float(plan.costs["grid_path"]),
+            "poly4d_pieces": len(plan.poly4d),
+        }
+        if f_cfd is not None:
+            row["cost_on_cfd"] = path_cost(f_cfd, plan.cells, dx=scene.dx)
+            row["trajectory_cost_on_cfd"] = polyline_cost(f_cfd, pos, dx=scene.dx, origin=scene.origin)
+        rows.append(row)
+    reference = next((r for r in rows if r["source"] == "cfd"), None)
+    if reference is not None:
+        for row in rows:
+            row["regret"] = row["cost_on_cfd"] / reference["cost_on_cfd"] - 1.0
+    return rows
+
+
+def format_table(rows: list[dict[str, Any]]) -> str:
+    """The comparison as an aligned text table."""
+    columns = [("source", "source", "{}"), ("path_length_m", "length [m]", "{:.2f}"),
+               ("flight_time_s", "time [s]", "{:.1f}"), ("cost_own_field", "own cost", "{:.2f}"),
+               ("cost_on_cfd", "CFD cost", "{:.2f}"), ("regret", "regret", "{:+.1%}")]
+    present = [c for c in columns if any(c[0] in r for r in rows)]
+    lines = ["  ".join(f"{title:>12}" for _, title, _ in present)]
+    for row in rows:
+        lines.append("  ".join(f"{fmt.format(row[key]) if key in row else '-':>12}" for key, _, fmt in present))
+    return "\n".join(lines)
+
+
+def write_outputs(out: Path, scene: Scene, corridor: Box | None, cases: list[Case], rows: list[dict[str, Any]],
+                  nofly: Any) -> None:
+    """Plan files per source, the comparison, the no-fly map and the figures."""
+    from windplan.planning.figures import plot_plans
+
+    out.mkdir(parents=True, exist_ok=True)
+    for case in cases:
+        assert case.plan is not None
+        case.plan.save_json(out / f"plan_{case.source}.json")
+        case.plan.save_csv(out / f"plan_{case.source}.csv")
+        (out / f"plan_{case.source}.poly4d").write_bytes(pack_poly4d(case.plan.poly4d))
+    (out / "comparison.json").write_text(json.dumps(rows, indent=2))
+    buf = io.StringIO()
+    writer = csv.DictWriter(buf, fieldnames=sorted({k for r in rows for k in r}))
+    writer.writeheader()
+    writer.writerows(rows)
+    (out / "comparison.csv").write_text(buf.getvalue())
+    nofly.save(out / "nofly.npz")
+    # The background is an informed challenge field when one was planned (the paper's figure).
+    shown = next((c for c in cases if c.source != "naive"), cases[0])
+    plot_plans(scene, corridor, [(c.source, c.plan) for c in cases], shown.challenge, f"{shown.source} challenge",
+               nofly.mask, out)
+
+
+def run(cfg: DictConfig) -> list[dict[str, Any]]:
+    """Plan, compare, then write everything into ``cfg.paths.output_dir``; returns the comparison rows."""
+    scene, corridor, cases, rows, nofly = compute(cfg)
+    out = Path(cfg.paths.output_dir)
+    write_outputs(out, scene, corridor, cases, rows, nofly)
+    table = format_table(rows)
+    print(table)
+    (out / "comparison.txt").write_text(table + "\n")
+    log.info("plans for %s (%s) written to %s", scene.name, ", ".join(c.source for c in cases), out)
+    return rows

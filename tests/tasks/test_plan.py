@@ -1,0 +1,116 @@
+"""plan.py end to end on scenario 1 at a coarse spacing, with a real (tiny) CFD flow."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+from hydra import compose, initialize_config_dir
+
+from windplan.planning import load_plan
+from windplan.tasks.plan import PlanTaskError, run
+
+CONF_DIR = Path(__file__).resolve().parents[2] / "conf"
+COARSE = ["scenario.dx=0.25", "planner.poly4d_error_m=0.05"]
+
+
+def _compose(name, overrides):
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        return compose(config_name=name, overrides=overrides)
+
+
+@pytest.fixture(scope="module")
+def coarse_flow(tmp_path_factory):
+    """A real lbmpy flow over scenario 1 at 0.25 m (20 x 12 x 12), written by simulate's task."""
+    pytest.importorskip("lbmpy")
+    from windplan.tasks.simulate import run as simulate
+
+    out = tmp_path_factory.mktemp("flow")
+    simulate(_compose("simulate", ["scenario=scenario1", "scenario.dx=0.25", "schedule.preset=test",
+                                   "cfd.engine.options.threads=1", f"paths.output_dir={out}"]))
+    return out / "flow.h5"
+
+
+def _files(path: Path) -> list[str]:
+    return sorted(p.name for p in path.iterdir()) if path.exists() else []
+
+
+def test_naive_plan_writes_plan_files_and_figures(tmp_path):
+    rows = run(_compose("plan", ["source=naive", *COARSE, f"paths.output_dir={tmp_path}",
+                                 f"cfd_flow={tmp_path / 'none.h5'}"]))
+    assert [r["source"] for r in rows] == ["naive"] and "regret" not in rows[0]
+    for name in ("plan_naive.json", "plan_naive.csv", "plan_naive.poly4d", "plans_top.png", "plans_side.png",
+                 "no_fly.png", "nofly.npz", "comparison.json", "comparison.csv", "comparison.txt"):
+        assert (tmp_path / name).stat().st_size > 0, name
+    plan = load_plan(tmp_path / "plan_naive.json")
+    _, pos = plan.trajectory.sample(0.05)
+    assert np.allclose(pos[0], [0.7, 2.0, 0.8]) and np.allclose(pos[-1], [3.3, 1.0, 0.8], atol=1e-6)
+    assert plan.corridor is not None and plan.corridor.contains(pos).all()
+    assert (tmp_path / "plan_naive.poly4d").stat().st_size == 132 * len(plan.poly4d) <= 4096
+
+
+def test_compare_judges_every_plan_on_the_cfd_field(tmp_path, coarse_flow):
+    rows = run(_compose("plan", ["source=cfd", *COARSE, f"paths.output_dir={tmp_path / 'cfd'}",
+                                 f"cfd_flow={coarse_flow}"]))
+    assert rows[0]["regret"] == 0.0
+    naive = run(_compose("plan", ["source=naive", *COARSE, f"paths.output_dir={tmp_path / 'naive'}",
+                                  f"cfd_flow={coarse_flow}"]))
+    # Judged on the CFD field, the naive path cannot beat the CFD-informed optimum.
+    assert naive[0]["cost_on_cfd"] >= rows[0]["cost_on_cfd"] - 1e-9
+    assert "CFD cost" in (tmp_path / "cfd" / "comparison.txt").read_text()
+
+
+@pytest.mark.parametrize(
+    ("overrides", "message"),
+    [
+        (["start=[1.4,1.8,0.5]"], "start .* inside a building"),
+        (["goal=[4.5,1.0,0.8]"], "goal .* outside the corridor"),
+        (["goal=[3.3,1.0,7.0]"], "outside the domain"),
+        (["start=[0.7,2.0]"], "three finite coordinates"),
+        (["challenge.w3=-1.0"], "bad challenge weights"),
+        (["challenge.w0=0.0"], "w0 must be > 0"),
+        (["scenario.corridor.lo=[0.5,1.55,0.3]", "scenario.corridor.hi=[3.5,2.05,0.9]",
+          "start=[0.6,1.8,0.6]", "goal=[3.3,1.8,0.6]"], "no path|unreachable|blocked"),
+        (["source=cfd"], "no CFD flow"),
+        (["source=surrogate", "checkpoint=/nonexistent.ckpt"], "no surrogate checkpoint"),
+        (["source=wind"], "unknown source"),
+    ],
+)
+def test_bad_requests_fail_clearly_and_write_nothing(tmp_path, overrides, message):
+    out = tmp_path / "out"
+    cfg = _compose("plan", ["source=naive", *COARSE, f"paths.output_dir={out}", f"cfd_flow={tmp_path / 'none.h5'}",
+                            *overrides])
+    with pytest.raises(PlanTaskError, match=message):
+        run(cfg)
+    assert _files(out) == []
+
+
+def test_a_flow_with_nan_is_refused(tmp_path, coarse_flow):
+    broken = tmp_path / "broken.h5"
+    broken.write_bytes(coarse_flow.read_bytes())
+    with h5py.File(broken, "a") as f:
+        (group,) = f["samples"].values()
+        u = group["u"][...]
+        u[3, 3, 3] = np.nan
+        group["u"][...] = u
+    out = tmp_path / "out"
+    with pytest.raises(PlanTaskError, match="NaN"):
+        run(_compose("plan", ["source=cfd", *COARSE, f"paths.output_dir={out}", f"cfd_flow={broken}"]))
+    assert _files(out) == []
+
+
+def test_flows_for_another_scene_or_wind_are_refused(tmp_path, coarse_flow):
+    for overrides, message in ((["scenario.dx=0.5"], "grid"), (["speed=3.0"], "m/s")):
+        with pytest.raises(PlanTaskError, match=message):
+            run(_compose("plan", ["source=cfd", *COARSE, f"paths.output_dir={tmp_path}", f"cfd_flow={coarse_flow}",
+                                  *overrides]))
+
+
+def test_plan_script_exits_non_zero_with_the_reason(tmp_path):
+    proc = subprocess.run([sys.executable, str(CONF_DIR.parent / "plan.py"), "source=naive", *COARSE,
+                           "start=[1.4,1.8,0.5]", f"hydra.run.dir={tmp_path}"], capture_output=True, text=True,
+                          timeout=300)
+    assert proc.returncode == 1 and "inside a building" in proc.stderr
+    assert not list(tmp_path.glob("plan_*"))
