@@ -6,7 +6,7 @@ from windplan.data.datamodule import ShardDataModule
 from windplan.data.dataset import read_model_frame
 from windplan.geometry import Scene
 from windplan.geometry.rotation import to_model_frame
-from windplan.model import Surrogate, SurrogateError, load_surrogate
+from windplan.model import SurrogateError, load_surrogate
 from windplan.model.metrics import normalised_l2
 from windplan.model.module import SurrogateModule
 
