@@ -222,3 +222,15 @@ def test_bidirectional_falls_back_when_uncertified(monkeypatch, make_field):
     assert sorted(modes) == [False, True, True]  # both halves, then the one-way rerun
     assert res.cost == pytest.approx(oracle(cost, s, g), rel=1e-9)
     check_path(res, cost, 1.0, s, g)
+
+
+def test_too_many_buckets_falls_back_to_astar():
+    """A tiny cost somewhere makes the buckets far too narrow: auto takes A*, the others refuse."""
+    cost = np.ones((8, 8, 4))
+    cost[4, 4, 2] = 1e-12
+    res = find_path(cost, (0.5, 0.5, 0.5), (7.5, 7.5, 3.5), dx=1.0)
+    assert res.method == "astar"
+    assert res.cost == pytest.approx(oracle(cost, (0, 0, 0), (7, 7, 3)), rel=1e-9)
+    for method in ("bidir", "bucket"):
+        with pytest.raises(PlanningError, match="buckets"):
+            find_path(cost, (0.5, 0.5, 0.5), (7.5, 7.5, 3.5), dx=1.0, method=method)

@@ -32,12 +32,10 @@ _TAU_MARGIN = 1e-12
 
 
 @njit(cache=True, nogil=True)
-def finite_stats(values: np.ndarray):
-    """``(min, max, mean)`` of the finite entries of a 3-D array in one pass (``inf`` if none)."""
+def finite_range(values: np.ndarray):
+    """``(min, max)`` of the finite entries of a 3-D array in one pass (``(inf, -inf)`` if none)."""
     lo = np.inf
     hi = -np.inf
-    total = 0.0
-    count = 0
     for i in range(values.shape[0]):
         for j in range(values.shape[1]):
             for k in range(values.shape[2]):
@@ -45,11 +43,7 @@ def finite_stats(values: np.ndarray):
                 if x < np.inf:
                     lo = min(lo, x)
                     hi = max(hi, x)
-                    total += x
-                    count += 1
-    if count == 0:
-        return np.inf, np.inf, np.inf
-    return lo, hi, total / count
+    return lo, hi
 
 
 @njit(cache=True, nogil=True)
@@ -102,11 +96,29 @@ def _oheap_pop(keys: np.ndarray, nodes: np.ndarray, size: int):
 
 
 @njit(cache=True, nogil=True)
-def _drain(half_cost, offsets, lengths, dist, done, parent, bk, cnt, okeys, onodes, scal, cur, k, inv, target, other):
+def _drain(
+    half_cost: np.ndarray,
+    offsets: np.ndarray,
+    lengths: np.ndarray,
+    dist: np.ndarray,
+    done: np.ndarray,
+    parent: np.ndarray,
+    bk: np.ndarray,
+    cnt: np.ndarray,
+    okeys: np.ndarray,
+    onodes: np.ndarray,
+    scal: np.ndarray,
+    cur: int,
+    k: int,
+    inv: float,
+    target: int,
+    other: np.ndarray,
+):
     """Settle the cells of bucket ``cur`` from list position ``k`` on (the hot loop).
 
-    It never reallocates (so numba keeps reference counting out of the loop): when a bucket
-    slot or the overflow heap is full it returns ``(code, k)`` so that the caller can grow them
+    It never reallocates: rebinding a grown array inside the loop made numba keep reference
+    counting in it, and that version ran about 3x slower here. When a bucket slot or the
+    overflow heap might overflow it returns ``(code, k)`` so that the caller can grow them
     and resume at ``k``. ``scal`` holds ``[overflow size, entries in window, settled, best meet,
     longest slot]``; the caller sets the longest slot when a bucket starts.
     """

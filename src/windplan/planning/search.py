@@ -301,12 +301,15 @@ def find_path(
     g_flat = int((g_idx - lo + 1) @ strides)
 
     # cost range over the passable cells the search may use (the kept ones)
-    c_min, c_max, mean = (2.0 * float(v) for v in _kernels.finite_stats(inner))
+    c_min, c_max = (2.0 * float(v) for v in _kernels.finite_range(inner))
     delta = dx * c_min * (1.0 - 1e-6)
     w_max = math.sqrt(3.0) * dx * c_max * (1.0 + 1e-9)
     if method in ("auto", "bidir", "bucket"):
-        # buckets scanned ~ goal distance / delta; estimate the distance with the mean cost
-        estimate = np.linalg.norm(p_goal - p_start) * mean * 1.5 + w_max
+        # buckets scanned ~ goal distance / delta; estimate the distance with a typical cost,
+        # the median of every 64th cell (robust to a few huge costs, and cheap)
+        sample = inner[::4, ::4, ::4][np.isfinite(inner[::4, ::4, ::4])]
+        typical = 2.0 * float(np.median(sample)) if sample.size else c_max
+        estimate = np.linalg.norm(p_goal - p_start) * typical * 1.5 + w_max
         if estimate / delta > MAX_BUCKET_SCANS:
             if method != "auto":
                 raise PlanningError(
