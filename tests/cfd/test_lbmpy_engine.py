@@ -149,3 +149,22 @@ def test_other_vector_targets_agree(solver, box_scene, vectorize):
     ref = solver.solve(box_scene, Inflow(5.0), sched, seed=2)
     other = LbmpySolver(threads=1, vectorize=vectorize).solve(box_scene, Inflow(5.0), sched, seed=2)
     assert other.stable and np.allclose(other.fields[:3], ref.fields[:3], atol=1e-3)
+
+
+def test_solving_keeps_the_callers_log_level():
+    """lbmpy's pyximport resets the root logger once per process: check in a fresh one."""
+    import subprocess
+    import sys
+
+    code = (
+        "import logging, numpy as np\n"
+        "from windplan.cfd import Inflow, Schedule, make_solver\n"
+        "from windplan.geometry import Scene\n"
+        "logging.getLogger().setLevel(logging.INFO)\n"
+        "occ = np.zeros((32, 16, 16), bool); occ[10:14, 6:10, :6] = True\n"
+        "make_solver('lbmpy', threads=1).solve(Scene(occ, 4.0), Inflow(3.0), Schedule(50, 25, 5, check_every=25))\n"
+        "print(logging.getLogger().level)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.strip().splitlines()[-1] == str(20)

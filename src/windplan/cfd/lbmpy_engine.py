@@ -31,6 +31,7 @@ there and returns its reason (see :mod:`windplan.cfd.solver`).
 
 from __future__ import annotations
 
+import logging
 import math
 import os
 import threading
@@ -597,7 +598,13 @@ class LbmpySolver:
 
     def _simulation(self, model: Scene, inflow: Inflow, seed: int) -> LbmpySimulation:
         units = inflow.lattice_units(model.dx, model.extent[2])
-        return LbmpySimulation(self.kernels(), model, inflow, units, self, int(seed))
+        # lbmpy builds boundary index lists through pyximport, whose distutils run resets the
+        # root logger to WARNING (silencing the caller's INFO logs): put the level back.
+        root_level = logging.getLogger().level
+        try:
+            return LbmpySimulation(self.kernels(), model, inflow, units, self, int(seed))
+        finally:
+            logging.getLogger().setLevel(root_level)
 
     def solve(self, scene: Scene, inflow: Inflow, schedule: Schedule, seed: int = 0) -> FlowResult:
         """Simulate ``inflow`` over ``scene`` following ``schedule``; see :class:`windplan.cfd.solver.Solver`."""
