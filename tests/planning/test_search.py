@@ -234,3 +234,19 @@ def test_too_many_buckets_falls_back_to_astar():
     for method in ("bidir", "bucket"):
         with pytest.raises(PlanningError, match="buckets"):
             find_path(cost, (0.5, 0.5, 0.5), (7.5, 7.5, 3.5), dx=1.0, method=method)
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_endpoint_cells_outside_the_corridor_cells(method, make_field):
+    """A corridor face cuts the start and goal cells: only they join the corridor's cells."""
+    cost = make_field((12, 10, 6), 41, blocked=0.1)
+    corridor = Box((0.6, 0.6, 0.6), (10.4, 8.4, 5.0))  # cells 1..9, 1..7, 1..4 by centre
+    s, g = (0, 0, 0), (10, 8, 5)
+    cost[1, 1, 1] = cost[9, 7, 4] = 1.0  # their only neighbours among the corridor's cells
+    masked = np.full_like(cost, np.inf)
+    masked[1:10, 1:8, 1:5] = cost[1:10, 1:8, 1:5]
+    masked[s], masked[g] = cost[s], cost[g]
+    expected = oracle(masked, s, g)
+    res = find_path(cost, (0.7, 0.7, 0.7), (10.2, 8.2, 5.0), dx=1.0, corridor=corridor, method=method)
+    assert res.cost == pytest.approx(expected, rel=1e-9)
+    check_path(res, masked, 1.0, s, g)

@@ -47,6 +47,35 @@ def finite_range(values: np.ndarray):
 
 
 @njit(cache=True, nogil=True)
+def pad_half(sub: np.ndarray, out: np.ndarray):
+    """Write ``out = 0.5 * sub`` padded by one ``+inf`` layer; return the finite ``(min, max)`` of ``sub``.
+
+    ``out`` has shape ``sub.shape + 2``; every element is written (one pass instead of a fill,
+    a copy and two reductions).
+    """
+    ni, nj, nk = sub.shape
+    lo = np.inf
+    hi = -np.inf
+    out[0] = np.inf
+    out[ni + 1] = np.inf
+    for i in range(ni):
+        o = out[i + 1]
+        o[0] = np.inf
+        o[nj + 1] = np.inf
+        for j in range(nj):
+            row = o[j + 1]
+            row[0] = np.inf
+            row[nk + 1] = np.inf
+            for k in range(nk):
+                x = sub[i, j, k]
+                row[k + 1] = 0.5 * x
+                if x < np.inf:
+                    lo = min(lo, x)
+                    hi = max(hi, x)
+    return lo, hi
+
+
+@njit(cache=True, nogil=True)
 def fill(a: np.ndarray, value: float) -> None:
     """``a[:] = value`` without the GIL (so the two halves initialise their arrays in parallel)."""
     for i in range(a.size):

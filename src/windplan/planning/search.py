@@ -279,9 +279,9 @@ def find_path(
 
     # Crop to the corridor's index box and pad by one +inf layer (no bounds tests in the kernel).
     sub = c[lo[0] : hi[0] + 1, lo[1] : hi[1] + 1, lo[2] : hi[2] + 1]
-    half3 = np.full(tuple(np.asarray(sub.shape) + 2), np.inf)
+    half3 = np.empty(tuple(np.asarray(sub.shape) + 2))
     inner = half3[1:-1, 1:-1, 1:-1]
-    np.multiply(sub, 0.5, out=inner)
+    c_min, c_max = (float(v) for v in _kernels.pad_half(sub, half3))  # over the passable cells
     if corridor is not None and (np.any(inside_lo > lo) or np.any(inside_hi < hi)):
         # The box grew to take in a start or goal cell whose centre is outside the corridor:
         # keep only the corridor cells and those two cells passable.
@@ -292,6 +292,7 @@ def find_path(
         keep[tuple(s_idx - lo)] = True
         keep[tuple(g_idx - lo)] = True
         inner[~keep] = np.inf
+        c_min, c_max = (2.0 * float(v) for v in _kernels.finite_range(inner))  # over the kept cells
     pshape = np.asarray(half3.shape, np.int64)
     half = half3.ravel()
     strides = np.array([pshape[1] * pshape[2], pshape[2], 1], np.int64)
@@ -300,8 +301,6 @@ def find_path(
     s_flat = int((s_idx - lo + 1) @ strides)
     g_flat = int((g_idx - lo + 1) @ strides)
 
-    # cost range over the passable cells the search may use (the kept ones)
-    c_min, c_max = (2.0 * float(v) for v in _kernels.finite_range(inner))
     delta = dx * c_min * (1.0 - 1e-6)
     w_max = math.sqrt(3.0) * dx * c_max * (1.0 + 1e-9)
     if method in ("auto", "bidir", "bucket"):
