@@ -88,7 +88,7 @@ def test_bidirectional_random_pairs(seed, make_field):
     cost[g] = rng.uniform(0.5, 3.0)
     dx = float(rng.uniform(0.2, 2.0))
     expected = oracle(cost, s, g) * dx
-    kw = dict(dx=dx)
+    kw = {"dx": dx}
     if not np.isfinite(expected):
         for method in METHODS:
             with pytest.raises(PlanningError, match="cannot be reached"):

@@ -183,9 +183,7 @@ def _drain(
             break
         if target < 0:
             # a meet at u: d_f(u) + (a path cost from u read from the other search)
-            m = du + other[u]
-            if m < mu:
-                mu = m
+            mu = min(mu, du + other[u])
         hu = half_cost[u]
         for d in range(n_dir):
             v = u + offsets[d]
@@ -203,8 +201,7 @@ def _drain(
                     bk[s, cnt[s]] = v
                     cnt[s] += 1
                     in_window += 1
-                    if cnt[s] > longest:
-                        longest = cnt[s]
+                    longest = max(longest, cnt[s])
                 else:
                     osize = _oheap_push(okeys, onodes, osize, nd, v)
     scal[0] = osize
@@ -255,7 +252,6 @@ def dial_sweep(
     ``dist`` must be ``inf`` except ``dist[root] = 0``; ``done`` zero; ``parent`` is written
     for every cell reached.
     """
-    n_dir = offsets.size
     cap = 1024
     bk = np.empty((n_slots, cap), np.int32)
     cnt = np.zeros(n_slots, np.int64)

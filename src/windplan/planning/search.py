@@ -400,7 +400,7 @@ def _bidirectional(
     parent_b = np.empty(n, np.int8)
     shared = np.array([0.0, 0.0, np.inf, np.inf])  # tau_f, tau_b, mu_f, mu_b
     ready = threading.Barrier(2)
-    back: list[tuple[float, int] | BaseException] = []
+    back: list[tuple[float, int] | Exception] = []
 
     def half_search(
         root: int, me: int, dist: np.ndarray, done: np.ndarray, parent: np.ndarray, other: np.ndarray
@@ -413,7 +413,7 @@ def _bidirectional(
     def backward() -> None:
         try:
             back.append(half_search(g, 1, dist_b, done_b, parent_b, dist_f))
-        except BaseException as exc:  # handed to the caller below
+        except Exception as exc:  # handed to the caller below
             ready.abort()
             back.append(exc)
 
@@ -424,11 +424,11 @@ def _bidirectional(
     except BaseException:
         ready.abort()
         worker.join()
-        if back and isinstance(back[0], BaseException):
+        if back and isinstance(back[0], Exception):
             raise back[0]  # the backward half failed first; that is the error to report
         raise
     worker.join()
-    if isinstance(back[0], BaseException):
+    if isinstance(back[0], Exception):
         raise back[0]
     tau_b, settled_b = back[0]
     total, x, d = _kernels.meet_scan(half, offsets, lengths, dist_f, done_f, dist_b, done_b, tau_f, w_max)
