@@ -1,0 +1,69 @@
+"""XLB against lbmpy on one box building: the time-averaged flows must agree (slow, needs both engines).
+
+Case: 48 x 24 x 24 cells of 4 m, one 8-cell cube 12 cells behind the inlet, city-scale log-law
+wind of 5 m/s at 10 m, both engines with Smagorinsky C = 0.2 (lbmpy's convention), periodic
+sides, free-slip top, their default sponge + pressure outlets; 4,000 steps (about 3.7
+flow-throughs), averages every 10 steps from step 2,001. About 45 s of XLB and 8 s of lbmpy
+on a loaded 2-core CPU.
+
+Measured here (December 2026, xlb 0.3.1 / jax 0.10.1, lbmpy 2.0, seed 1), normalised L2
+difference ||a_xlb - a_lbmpy||_2 / ||a_lbmpy||_2 over fluid cells:
+
+    mean velocity (u, v, w together) 0.090;  u 0.078,  v 0.54,  w 0.56;  k 0.99
+
+v and w are small (their norms are a few % of u's), so their relative differences are large
+although their absolute ones are as small as u's. k does not agree: lbmpy's k grows
+downstream at every height, in the *empty* channel too (0.005 -> 2.0 m^2/s^2 across 40 cells
+at C = 0.2, 0.4 at C = 0.3), while XLB's stays near 0.01 away from the block. That growth is
+an lbmpy-side effect to investigate, so only the mean velocity is pinned here; k is reported.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from windplan.cfd import Inflow, Schedule
+from windplan.geometry import Scene
+
+pytest.importorskip("xlb")
+pytest.importorskip("lbmpy")
+
+SHAPE = (48, 24, 24)
+
+
+def _nl2(a: np.ndarray, b: np.ndarray, mask: np.ndarray) -> float:
+    return float(np.linalg.norm((a - b)[..., mask]) / np.linalg.norm(b[..., mask]))
+
+
+@pytest.mark.slow
+def test_xlb_agrees_with_lbmpy_on_a_box_building():
+    from windplan.cfd.lbmpy_engine import LbmpySolver
+    from windplan.cfd.xlb_engine import XlbSolver
+
+    nx, ny, nz = SHAPE
+    occ = np.zeros(SHAPE, dtype=bool)
+    h = nz // 3
+    occ[nx // 4:nx // 4 + h, ny // 2 - h // 2:ny // 2 + h // 2, :h] = True
+    scene = Scene(occ, dx=4.0, name="cross-validation box")
+    schedule = Schedule(4000, 2001, 10, check_every=500)
+    ref = LbmpySolver(threads=1, smagorinsky=0.2).solve(scene, Inflow(5.0), schedule, seed=1)
+    res = XlbSolver(smagorinsky=0.2).solve(scene, Inflow(5.0), schedule, seed=1)
+    assert ref.stable, ref.diagnostics.reason
+    assert res.stable, res.diagnostics.reason
+
+    fluid = ~occ
+    overall = _nl2(res.fields[:3], ref.fields[:3], fluid)
+    per_channel = [_nl2(res.fields[i], ref.fields[i], fluid) for i in range(3)]
+    k = _nl2(res.fields[3], ref.fields[3], fluid)
+    print(f"\nnL2 mean velocity {overall:.4f}; u, v, w {per_channel[0]:.4f} {per_channel[1]:.4f} "
+          f"{per_channel[2]:.4f}; k {k:.4f}; MLUPS lbmpy {ref.diagnostics.mlups:.1f} xlb {res.diagnostics.mlups:.2f}")
+    assert overall < 0.15
+    assert per_channel[0] < 0.13
+    # The cross components are small: bound their difference against the streamwise scale instead.
+    for i in (1, 2):
+        assert np.linalg.norm((res.fields[i] - ref.fields[i])[fluid]) < 0.1 * np.linalg.norm(ref.fields[0][fluid])
+    # Both see the block's recirculation on the floor behind it.
+    wake = (slice(nx // 4 + h, nx // 4 + h + 4), slice(ny // 2 - 1, ny // 2 + 1), 0)
+    assert res.u[wake].mean() < 0.0 and ref.u[wake].mean() < 0.0
+    assert np.isfinite(k) and np.all(res.k >= 0.0)
