@@ -3,6 +3,7 @@
     python bench/lbm.py                      # MLUPS at 64x32x32 and 128x64x48, averaging overhead
     python bench/lbm.py --drift              # also: mean-density drift of the outlet treatments
     python bench/lbm.py --threads 1 --repeats 9
+    python bench/lbm.py --xlb-steps 20       # XLB (if installed) in the same run, and the lbmpy/XLB ratio
 
 The CPU may be shared: every figure is the best and the median of ``--repeats`` timed blocks,
 and the averaging overhead is measured in alternating pairs (plain block, block with
@@ -13,6 +14,7 @@ the results. A time step includes the boundary kernels and the periodic copy.
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import os
 import statistics
 import time
@@ -64,11 +66,21 @@ def bench_lbmpy(shape: tuple[int, int, int], steps: int, repeats: int, threads: 
             "overhead_best": min(averaged) / min(plain) - 1.0, "vectorize": sim.kernels.vectorize}
 
 
-def bench_xlb(shape: tuple[int, int, int]) -> None:
-    # --- XLB slot -----------------------------------------------------------------------------
-    # To be filled when windplan.cfd.xlb_engine exists (another engineer's task): time the same
-    # city_scene with make_solver("xlb") under the same protocol. No numbers until then.
-    print(f"  XLB {shape[0]}x{shape[1]}x{shape[2]}: not measured (xlb engine not added yet)")
+def bench_xlb(shape: tuple[int, int, int], steps: int, repeats: int) -> dict[str, float]:
+    """XLB (JAX backend) on the same city scene: MLUPS of plain stepping, best and median of ``repeats`` blocks."""
+    from windplan.cfd.xlb_engine import XlbSolver
+
+    solver = XlbSolver()
+    t0 = time.perf_counter()
+    sim = solver.prepare(city_scene(shape), Inflow(5.0))
+    setup = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    sim.run(5)  # the first call traces and compiles the jitted loop
+    compile_s = time.perf_counter() - t0
+    cells = float(np.prod(shape))
+    mlups = [cells * steps / _timed(sim.run, steps) / 1e6 for _ in range(repeats)]
+    return {"setup_s": setup, "compile_s": compile_s, "best": max(mlups), "median": statistics.median(mlups),
+            "devices": sim.runner.devices}
 
 
 def drift(shape: tuple[int, int, int], steps: int, threads: int) -> None:
@@ -102,6 +114,9 @@ def main() -> None:
     parser.add_argument("--every", type=int, default=10, help="steps between accumulations in the overhead test")
     parser.add_argument("--drift", action="store_true", help="also measure the outlet density drift")
     parser.add_argument("--drift-steps", type=int, default=5000)
+    parser.add_argument("--xlb-steps", type=int, default=20, help="time steps per timed XLB block (it is slower)")
+    parser.add_argument("--xlb-repeats", type=int, default=3)
+    parser.add_argument("--no-xlb", action="store_true", help="skip XLB even when it is installed")
     args = parser.parse_args()
 
     print(f"lbmpy engine, {args.threads} OpenMP thread(s), fp32 D3Q19 SRT + Smagorinsky; "
@@ -112,7 +127,16 @@ def main() -> None:
               f"median {r['median']:.1f} MLUPS; averaging every {args.every} steps costs "
               f"{100 * r['overhead_median']:+.1f} % (median of pairs), {100 * r['overhead_best']:+.1f} % (best vs best); "
               f"set-up {r['setup_s']:.2f} s (kernel load {r['kernel_load_s']:.2f} s)")
-        bench_xlb(shape)
+        if args.no_xlb or importlib.util.find_spec("xlb") is None:
+            print(f"  XLB {shape[0]}x{shape[1]}x{shape[2]}: not measured "
+                  f"({'--no-xlb' if args.no_xlb else 'xlb not installed'})")
+            continue
+        x = bench_xlb(shape, args.xlb_steps, args.xlb_repeats)
+        print(f"  XLB   {shape[0]}x{shape[1]}x{shape[2]} [JAX, {x['devices']} device(s), fp32 D3Q19 Smagorinsky-BGK]: "
+              f"best {x['best']:.2f} MLUPS, median {x['median']:.2f} MLUPS; set-up {x['setup_s']:.1f} s, "
+              f"first call (jit) {x['compile_s']:.1f} s")
+        print(f"  lbmpy / XLB: {r['best'] / x['best']:.1f}x (best vs best), {r['median'] / x['median']:.1f}x "
+              f"(median vs median); goal >= 20x")
     print(f"load average after: {os.getloadavg()[0]:.2f}")
     if args.drift:
         drift((64, 32, 32), args.drift_steps, args.threads)
