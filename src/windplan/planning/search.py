@@ -57,12 +57,12 @@ exactness rests on a check done after both threads have been joined:
    shortest path ``P``; along it ``d_s + d_g = L``. If ``tau_f = inf`` the forward half settled
    everything reachable, ``g`` included, and ``g`` is settled backward (a half settles its root
    before it may stop): a both-settled candidate of cost ``L``. Otherwise let ``x`` be the last
-   cell of ``P`` with ``d_s(x) < tau_f`` (``s`` qualifies: ``tau_f >= delta > 0`` once the root
-   is settled); by (I) it is settled forward. If ``x = g`` it is settled by both, again a
-   candidate of cost ``L``. Else
-   its successor ``y`` has ``d_s(y) >= tau_f``, so ``d_g(y) = L - d_s(y) <= L - tau_f < tau_b``
-   and by (I) for the backward half ``y`` is settled backward; and ``d_s(x) = d_s(y) - w(x, y)
-   >= tau_f - w_max``, so ``(x, y)`` is an edge candidate of cost ``L``. Hence ``M <= L``.
+   cell of ``P`` with ``d_s(x) < tau_f`` (``s`` qualifies: a half settles its root in bucket 0,
+   so it stops at ``cur >= 1`` and ``tau_f > 0``); by (I) it is settled forward. If ``x = g``
+   it is settled by both, again a candidate of cost ``L``. Else its successor ``y`` has
+   ``d_s(y) >= tau_f``, so ``d_g(y) = L - d_s(y) <= L - tau_f < tau_b`` and by (I) for the
+   backward half ``y`` is settled backward; and ``d_s(x) = d_s(y) - w(x, y) >= tau_f - w_max``,
+   so ``(x, y)`` is an edge candidate of cost ``L``. Hence ``M <= L``.
 3. *Certificate.* The code checks ``tau_f + tau_b > M`` (or an ``inf`` floor) on the joined,
    fully visible arrays; since ``M >= L`` this implies the hypothesis of 2, so ``M`` is the
    optimum whatever the threads saw while running (``M = inf``: unreachable). The path is
@@ -75,6 +75,10 @@ exactness rests on a check done after both threads have been joined:
    and stores are single instructions on x86-64, so a racy read returns some written value).
    Thus ``tau_f + tau_b > L`` at the end and 2 gives ``M = L < tau_f + tau_b``. A read that
    lags only delays the stop. Should the check ever fail, the one-way search is rerun.
+
+Measured with ``bench/planner.py`` at 256 x 256 x 80 on the shared two-core machine (load
+average about 5): ``bidir`` 0.46 s wall and settled 60 % of the cells, the one-way buckets
+0.62-0.66 s (86 %), A* 1.6-1.9 s, ``MCP_Geometric`` 6.9-7.7 s.
 
 *A\\** (``method="astar"``, kept as an independent cross-check) with an indexed binary heap
 (decrease-key over flat indices) and
