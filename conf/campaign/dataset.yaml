@@ -1,10 +1,10 @@
 # @package campaign
-# The project's own dataset: OSM tiles of Helsinki and Kotka and wind-tunnel variants, all on
-# 64 x 64 x 24 grids. City tiles at the paper's 4 m spacing (a 120 m footprint in a
-# 256 m x 256 m x 96 m domain); tunnel variants at 0.125 m (8 m x 8 m x 3 m).
+# The project's own dataset: wind-tunnel variants on the planning grid of the tunnel scenes
+# (40 x 24 x 24 at 0.125 m over 5 m x 3 m x 3 m), then OSM tiles of Helsinki and Kotka at the
+# paper's 4 m spacing (a 120 m footprint in a 256 m x 256 m x 96 m domain, 64 x 64 x 24).
 #   python simulate.py campaign=dataset                       # resumable; rerun to continue
 #   python simulate.py -m campaign=dataset campaign.parts=4 'campaign.part=range(4)' hydra/launcher=submitit_local
-name: dataset-64x64x24
+name: dataset-v1
 out_dir: ${paths.root_dir}/datasets/${campaign.name}
 seed: 0
 per_geometry: 3
@@ -25,7 +25,7 @@ osm:
   inflow: {z0: 0.5, z_ref: 10.0}
 windtunnel:
   scenes: [scenario1, scenario2]
-  variants: 10
-  dx: 0.125                   # [m]
-  extent: [8.0, 8.0, 3.0]     # [m] -> 64 x 64 x 24
+  variants: 40
+  dx: 0.125                   # [m], windtunnel.PLANNING_DX
+  extent: [5.0, 3.0, 3.0]     # [m], the tunnel -> 40 x 24 x 24
   inflow: {z0: 0.002, z_ref: 1.0}

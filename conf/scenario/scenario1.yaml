@@ -2,7 +2,7 @@
 # Dimensions and the reasons for them: windplan.geometry.windtunnel.
 kind: windtunnel
 name: scenario1
-dx: 0.1               # [m]: 50 x 30 x 30 cells over the 5 m x 3 m x 3 m domain (see PLANNING_DX)
+dx: 0.125             # [m]: 40 x 24 x 24 cells over the 5 m x 3 m x 3 m domain (see PLANNING_DX)
 wind_from_deg: 270    # the fan array blows along +x
 speed: 5.0            # [m/s], the paper's test speed
 # Allowed flight box [m]: 0.5 m clear of the side walls and the fans, 0.3 m above the floor,

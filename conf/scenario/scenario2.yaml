@@ -2,7 +2,7 @@
 # Dimensions and the reasons for them: windplan.geometry.windtunnel.
 kind: windtunnel
 name: scenario2
-dx: 0.1               # [m]: 50 x 30 x 30 cells (see windtunnel.PLANNING_DX)
+dx: 0.125             # [m]: 40 x 24 x 24 cells (see windtunnel.PLANNING_DX)
 wind_from_deg: 270
 speed: 5.0
 # Along the outermost edge of the cylinders: the box holds the outer half of the y = 2.1 m

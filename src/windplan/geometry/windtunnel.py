@@ -40,10 +40,11 @@ from windplan.geometry.scene import Box, Scene, check_positive, extrude, grid_sh
 TUNNEL_EXTENT: tuple[float, float, float] = (5.0, 3.0, 3.0)
 """Domain size [m] of the wind-tunnel scenes along x, y, z."""
 
-PLANNING_DX: float = 0.1
-"""Default spacing [m] of the tunnel scenes: 50 x 30 x 30 cells. A cell is about the size of a
-Crazyflie with its prop guards, a CFD run of the scene takes minutes on a CPU, and the
-spacing is close to the training data's tunnel cells (0.125 m)."""
+PLANNING_DX: float = 0.125
+"""Default spacing [m] of the tunnel scenes: 40 x 24 x 24 cells. A cell is about the size of a
+Crazyflie with its prop guards, a CFD run of the scene takes a minute on a CPU, and the
+project's dataset puts its tunnel variants on this same grid, so the shipped surrogate
+predicts on the grid it was trained on."""
 
 # Solids fill the cells whose centre lies in [lo, hi); a centre exactly on a face (common:
 # 5 cm setbacks on a 10 cm grid) must land on the same side whatever the rounding.

@@ -87,6 +87,16 @@ def campaign_geometries(campaign: Mapping[str, Any]) -> tuple[dict[str, Callable
     builders: dict[str, Callable[[], Scene]] = {}
     fixed: dict[str, float] = {}
     inflows: dict[str, dict] = {}
+    tunnel = campaign.get("windtunnel")
+    if tunnel:
+        from windplan.geometry.windtunnel import variant
+
+        for name in tunnel["scenes"]:
+            for seed in range(tunnel["variants"]):
+                gid = f"{name}-v{seed}"
+                builders[gid] = lambda n=name, s=seed: variant(n, s, tunnel["dx"], tuple(tunnel["extent"]))
+                fixed[gid] = 270.0  # the fans blow along +x
+                inflows[gid] = dict(tunnel.get("inflow", {}))
     osm = campaign.get("osm")
     if osm:
         from windplan.geometry.osm import load_buildings
@@ -102,16 +112,6 @@ def campaign_geometries(campaign: Mapping[str, Any]) -> tuple[dict[str, Callable
                                  cut_tile(b, r.crs, c, osm["footprint"], osm["dx"], osm["shape"], name=g,
                                           report=r, clip=True))
                 inflows[gid] = dict(osm.get("inflow", {}))
-    tunnel = campaign.get("windtunnel")
-    if tunnel:
-        from windplan.geometry.windtunnel import variant
-
-        for name in tunnel["scenes"]:
-            for seed in range(tunnel["variants"]):
-                gid = f"{name}-v{seed}"
-                builders[gid] = lambda n=name, s=seed: variant(n, s, tunnel["dx"], tuple(tunnel["extent"]))
-                fixed[gid] = 270.0  # the fans blow along +x
-                inflows[gid] = dict(tunnel.get("inflow", {}))
     if not builders:
         raise CfdError("the campaign names no geometries (give osm and/or windtunnel)")
     return builders, fixed, inflows
