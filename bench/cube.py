@@ -2,10 +2,11 @@
 
     python bench/cube.py                     # H = 8 cells, 20,000 steps (about a minute on 2 cores)
     python bench/cube.py --cells 10 --steps 30000
+    python bench/cube.py --engine xlb --cells 6 --steps 12000   # the XLB engine (about 20x slower)
 
 Martinuzzi & Tropea measured a cube of height H in a channel of height 2H at Re_H = 4e4 and
 found the mean recirculation behind it to reattach on the floor at x_r / H = 1.612 from the
-cube's rear face. Here: the lbmpy engine, a cube of ``--cells`` cells, 2H of height under a
+cube's rear face. Here: the lbmpy engine (or ``--engine xlb``), a cube of ``--cells`` cells, 2H of height under a
 free-slip top (their channel had a wall), periodic sides 6H apart, a log-law inflow, and
 Re_H = 4e4 in air. x_r is where the time-averaged streamwise velocity in the first cell above
 the floor, on the centre line, turns from negative to positive behind the cube (linear
@@ -47,13 +48,18 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=20_000)
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--smagorinsky", type=float, default=0.2)
+    parser.add_argument("--engine", choices=("lbmpy", "xlb"), default="lbmpy",
+                        help="CFD engine (xlb: JAX backend, D3Q19 Smagorinsky-BGK; --threads is ignored)")
     args = parser.parse_args()
 
-    from windplan.cfd.lbmpy_engine import LbmpySolver
+    from windplan.cfd import make_solver
 
     h = args.cells
     upstream, downstream = 3 * h, 8 * h
-    solver = LbmpySolver(threads=args.threads, smagorinsky=args.smagorinsky)
+    options = {"smagorinsky": args.smagorinsky}
+    if args.engine == "lbmpy":
+        options["threads"] = args.threads
+    solver = make_solver(args.engine, **options)
     nx = upstream + h + downstream
     nx += solver.buffer_cells_for(nx)
     ny, nz = 6 * h, 2 * h
@@ -69,7 +75,7 @@ def main() -> None:
     t0 = time.perf_counter()
     res = solver.solve(scene, inflow, schedule)
     d = res.diagnostics
-    print(f"cube H = {h} cells, grid {nx}x{ny}x{nz}, {d.steps} steps, {d.samples} samples, "
+    print(f"{args.engine}: cube H = {h} cells, grid {nx}x{ny}x{nz}, {d.steps} steps, {d.samples} samples, "
           f"{d.mlups:.1f} MLUPS, {time.perf_counter() - t0:.1f} s; {d.verdict}; "
           f"density {d.density_min:.4f}..{d.density_max:.4f}, peak u_lat {d.peak_lattice_velocity:.3f}, "
           f"tau - 0.5 = {d.units['tau'] - 0.5:.2e}")
