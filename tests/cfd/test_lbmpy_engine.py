@@ -133,7 +133,7 @@ def test_factory(solver):
 
 @pytest.mark.skipif(importlib.util.find_spec("xlb") is not None, reason="xlb is installed")
 def test_missing_xlb_gives_the_install_hint():
-    with pytest.raises(EngineUnavailableError, match=r"pip install xlb==0\.3\.1 warp-lang==1\.10\.1"):
+    with pytest.raises(EngineUnavailableError, match=r"pip install -e \"\.\[xlb\]\".*xlb==0\.3\.1 warp-lang==1\.10\.1"):
         make_solver("xlb")
 
 

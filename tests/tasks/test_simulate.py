@@ -54,7 +54,7 @@ def test_engine_selection_errors(tmp_path):
     try:
         import xlb  # noqa: F401
     except ImportError:
-        with pytest.raises(EngineUnavailableError, match="pip install xlb"):
+        with pytest.raises(EngineUnavailableError, match=r"pip install -e \"\.\[xlb\]\""):
             run(_compose(["cfd/engine=xlb", f"paths.output_dir={tmp_path}"]))
 
 

@@ -1,3 +1,3 @@
-# The paper's GPU solver (pip install xlb==0.3.1 warp-lang==1.10.1 jax==0.10.1 jaxlib==0.10.1).
+# The paper's GPU solver: pip install -e ".[xlb]" (xlb 0.3.1, warp-lang 1.10.1, jax/jaxlib 0.10.1).
 name: xlb
 options: {}

@@ -31,7 +31,7 @@ from windplan.geometry.rotation import fields_to_world, to_model_frame
 from windplan.geometry.scene import Scene
 
 CFD_INSTALL_HINT = 'pip install -e ".[cfd]"'
-XLB_INSTALL_HINT = "pip install xlb==0.3.1 warp-lang==1.10.1 jax==0.10.1 jaxlib==0.10.1"
+XLB_INSTALL_HINT = 'pip install -e ".[xlb]"  (xlb==0.3.1 warp-lang==1.10.1 jax==0.10.1 jaxlib==0.10.1)'
 
 
 @dataclass
