@@ -11,7 +11,7 @@ from windplan.cfd.shards import ShardError, list_shards
 from windplan.data import DataError, NormStats, compute_stats, fit_grid, mirror_y, padded_shape, split_by_geometry
 from windplan.data.datamodule import ShardDataModule
 from windplan.data.dataset import read_model_frame
-from windplan.data.frames import fields_to_model
+from windplan.geometry.rotation import fields_to_model
 from windplan.data.splits import geometries_of
 from windplan.geometry import Scene
 from windplan.geometry.rotation import fields_to_world, to_model_frame
