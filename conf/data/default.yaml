@@ -11,3 +11,4 @@ num_workers: 0
 augment: true           # mirror y, negate v (a symmetry of the flow problem)
 stats_max_samples: 256
 check_finite: true      # read every array once at setup, skip NaN samples with a warning
+dx: null                # [m] keep only samples of this spacing (a campaign may mix city and tunnel)

@@ -157,3 +157,19 @@ def test_dataset_pickles_without_open_handles_and_loads_in_workers(shard_dir):
     assert clone._handles._files == {}
     labels = [lbl for batch in dm.train_dataloader() for lbl in batch["label"]]
     assert sorted(labels) == sorted(r.label for r in dm.split["train"])
+
+
+def test_a_directory_mixing_spacings_needs_a_choice(tmp_path):
+    from windplan.data.dataset import DataError, index_shards
+    from windplan.data.synthetic import write_synthetic_dataset
+
+    for dx in (4.0, 0.125):
+        for shard in write_synthetic_dataset(tmp_path / f"dx{dx}", n_geometries=2, speeds=(3.0,), grid=(16, 16, 8), dx=dx):
+            shard.rename(tmp_path / f"{dx}-{shard.name}")
+    with pytest.raises(DataError, match=r"mix grid spacings \[0.125, 4.0\].*data.dx"):
+        index_shards(tmp_path)
+    refs, _ = index_shards(tmp_path, dx=0.125)
+    assert len(refs) == 2 and {r.dx for r in refs} == {0.125}
+    dm = ShardDataModule(tmp_path, dx=4.0, val=0, test=0, augment=False)
+    dm.prepare_split()
+    assert dm.dx == 4.0 and len(dm.refs) == 2

@@ -52,6 +52,8 @@ class ShardDataModule(L.LightningDataModule):
         naming it when it is first read.
     stats
         Statistics to use instead of computing them (evaluation of a trained model).
+    dx
+        Keep only the samples of this grid spacing [m] (None: the directory must hold one).
     """
 
     def __init__(
@@ -69,6 +71,7 @@ class ShardDataModule(L.LightningDataModule):
         stats_max_samples: int | None = 256,
         check_finite: bool = True,
         stats: NormStats | dict[str, Any] | None = None,
+        dx: float | None = None,
     ) -> None:
         super().__init__()
         self.data_dir = Path(data_dir)
@@ -85,6 +88,7 @@ class ShardDataModule(L.LightningDataModule):
         self.split: dict[str, list[SampleRef]] = {}
         self.grid: tuple[int, int, int] | None = None
         self.dx: float | None = None
+        self.dx_request = None if dx is None else float(dx)
 
     # --- indexing and splitting ----------------------------------------------------------
     def prepare_split(self) -> None:
@@ -92,7 +96,7 @@ class ShardDataModule(L.LightningDataModule):
         unless ``check_finite``)."""
         if self.split:
             return
-        self.refs, self.skipped = index_shards(self.data_dir, check_finite=self.check_finite)
+        self.refs, self.skipped = index_shards(self.data_dir, check_finite=self.check_finite, dx=self.dx_request)
         ids = [r.geometry_id for r in self.refs]
         idx = split_by_geometry(ids, val=self.val, test=self.test, seed=self.seed)
         self.split = {name: [self.refs[i] for i in idx[name]] for name in SPLITS}

@@ -8,6 +8,8 @@ is in physical units; the LightningModule normalises with the statistics it carr
 
 from __future__ import annotations
 
+import math
+
 import logging
 import os
 from collections.abc import Iterator, Sequence
@@ -90,13 +92,15 @@ def _ref_of(group: Any, path: Path) -> SampleRef:
                      origin=tuple(float(v) for v in np.asarray(attrs["origin"]).ravel()))  # type: ignore[arg-type]
 
 
-def index_shards(directory: str | os.PathLike[str], check_finite: bool = True) -> tuple[list[SampleRef], list[Skipped]]:
+def index_shards(directory: str | os.PathLike[str], check_finite: bool = True, dx: float | None = None) -> tuple[list[SampleRef], list[Skipped]]:
     """Index the usable samples of every shard in ``directory``.
 
     A shard that cannot be opened or is not a windplan shard, and a sample with missing
     arrays or attributes, mismatched shapes, or (with ``check_finite``, which reads every
     array once) NaN/Inf values, is skipped with a logged warning naming the shard and the
-    sample; the other shards still load. Returns ``(samples, skipped)``.
+    sample; the other shards still load. With ``dx`` [m], only samples of that grid spacing
+    are kept (a campaign directory may hold city and wind-tunnel samples; a surrogate learns
+    one spacing). Returns ``(samples, skipped)``.
 
     Raises
     ------
@@ -110,6 +114,7 @@ def index_shards(directory: str | os.PathLike[str], check_finite: bool = True) -
         raise DataError(f"dataset directory {directory} does not exist")
     refs: list[SampleRef] = []
     skipped: list[Skipped] = []
+    other_spacing = 0
     shards = list_shards(directory)
     for path in shards:
         try:
@@ -135,13 +140,19 @@ def index_shards(directory: str | os.PathLike[str], check_finite: bool = True) -
                     skipped.append(Skipped(path, sid, str(exc)))
                     log.warning("skipping sample %r of shard %s: %s", sid, path, exc)
                     continue
-                refs.append(ref)
+                if dx is None or math.isclose(ref.dx, dx, rel_tol=1e-9):
+                    refs.append(ref)
+                else:
+                    other_spacing += 1
+    if other_spacing:
+        log.info("%s: left out %d samples at other spacings than dx = %g m", directory, other_spacing, dx)
     if not refs:
         raise DataError(f"no usable samples in {directory}: {len(shards)} shard(s), {len(skipped)} skipped "
                         f"({'; '.join(s.reason for s in skipped[:3]) or 'no *.h5 files'})")
     dxs = sorted({r.dx for r in refs})
     if len(dxs) > 1:
-        raise DataError(f"samples in {directory} mix grid spacings {dxs} m; a surrogate learns one spacing")
+        raise DataError(f"samples in {directory} mix grid spacings {dxs} m; a surrogate learns one spacing: "
+                        f"choose one with data.dx=<spacing>")
     return refs, skipped
 
 
