@@ -103,3 +103,14 @@ def test_reading_names_the_broken_sample(tmp_path):
         f.attrs["schema_version"] = shards.SCHEMA_VERSION + 1
     with pytest.raises(ShardError, match="schema version 2"):
         sample_ids(path)
+
+
+def test_shards_get_the_usual_file_permissions(tmp_path):
+    import os
+
+    umask = os.umask(0o022)
+    try:
+        path = write_shard(tmp_path / "s.h5", [make_sample("a")])
+    finally:
+        os.umask(umask)
+    assert path.stat().st_mode & 0o777 == 0o644

@@ -54,11 +54,14 @@ def test_naive_plan_writes_plan_files_and_figures(tmp_path):
 def test_compare_judges_every_plan_on_the_cfd_field(tmp_path, coarse_flow):
     rows = run(_compose("plan", ["source=cfd", *COARSE, f"paths.output_dir={tmp_path / 'cfd'}",
                                  f"cfd_flow={coarse_flow}"]))
-    assert rows[0]["regret"] == 0.0
+    assert rows[0]["regret"] == pytest.approx(0.0, abs=1e-12)
+    assert rows[0]["cost_on_cfd"] == pytest.approx(rows[0]["cfd_optimal_cost"], rel=1e-12)
     naive = run(_compose("plan", ["source=naive", *COARSE, f"paths.output_dir={tmp_path / 'naive'}",
                                   f"cfd_flow={coarse_flow}"]))
-    # Judged on the CFD field, the naive path cannot beat the CFD-informed optimum.
-    assert naive[0]["cost_on_cfd"] >= rows[0]["cost_on_cfd"] - 1e-9
+    # Judged on the CFD field, the naive path cannot beat the CFD optimum; its regret says by how much.
+    assert naive[0]["cfd_optimal_cost"] == pytest.approx(rows[0]["cfd_optimal_cost"], rel=1e-12)
+    assert naive[0]["regret"] == pytest.approx(naive[0]["cost_on_cfd"] / rows[0]["cost_on_cfd"] - 1, abs=1e-12)
+    assert naive[0]["regret"] >= 0.0
     assert "CFD cost" in (tmp_path / "cfd" / "comparison.txt").read_text()
 
 

@@ -156,6 +156,10 @@ def write_shard(path: str | os.PathLike[str], samples: Sequence[Sample], flow_dt
                 for name, arr in zip(FIELD_CHANNELS, s.fields):
                     g.create_dataset(name, data=np.asarray(arr, flow_dtype), **opts)
                 g.attrs.update({k: _h5_value(v) for k, v in s.attrs.items()})
+        # mkstemp makes the file private (0600); a dataset is meant to be shared.
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)
         os.replace(tmp, path)
     except BaseException:
         tmp.unlink(missing_ok=True)

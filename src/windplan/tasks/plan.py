@@ -1,9 +1,9 @@
 """``python plan.py``: wind-aware plans for a scenario from surrogate, CFD or flow-naive costs.
 
 Every plan is also judged on the **CFD** challenge field when one is available: its path
-cost there and its regret against the CFD-informed plan,
-``regret = C_cfd(plan) / C_cfd(cfd plan) - 1`` (0 for the CFD plan; the planner's search is
-exact on the same clearance-inflated cost, so no plan beats it).
+cost there and its regret against the CFD-optimal path,
+``regret = C_cfd(plan) / C_cfd(optimum) - 1``, the optimum being the exact search on the CFD
+challenge field with the same clearance (0 for the CFD plan; no plan can beat it).
 
 Everything is computed before anything is written, so a bad input (an end point in a
 building or outside the corridor, an unreachable goal, NaN in a field, negative weights, a
@@ -25,7 +25,16 @@ from omegaconf import DictConfig, OmegaConf
 
 from windplan.challenge import ChallengeWeights, flight_challenge, no_fly_zone
 from windplan.geometry import Box, GeometryError, Scene
-from windplan.planning import Plan, PlanningError, pack_poly4d, path_cost, plan_flight, polyline_cost
+from windplan.planning import (
+    ClearanceChecker,
+    Plan,
+    PlanningError,
+    find_path,
+    pack_poly4d,
+    path_cost,
+    plan_flight,
+    polyline_cost,
+)
 from windplan.tasks.scenes import build_scene, corridor_of
 
 log = logging.getLogger(__name__)
@@ -167,7 +176,7 @@ def compute(cfg: DictConfig) -> tuple[Scene, Box | None, list[Case], list[dict[s
                                     **planner)
         except PlanningError as exc:
             raise PlanTaskError(f"{case.source} plan: {exc}") from exc
-    rows = comparison(cases, scene, cfd, informed)
+    rows = comparison(cases, scene, cfd, informed, start, goal, corridor, planner["clearance_m"])
     conservative = np.maximum.reduce([c.challenge for c in cases])
     nofly = no_fly_zone(conservative, scene.occupancy, dx=scene.dx, origin=scene.origin,
                         quantile=cfg.challenge.no_fly_quantile,
@@ -176,8 +185,14 @@ def compute(cfg: DictConfig) -> tuple[Scene, Box | None, list[Case], list[dict[s
     return scene, corridor, cases, rows, nofly
 
 
-def comparison(cases: list[Case], scene: Scene, cfd: np.ndarray | None, informed: ChallengeWeights) -> list[dict[str, Any]]:
-    """One row per plan: length, flight time, own cost, and cost and regret on the CFD challenge field."""
+def comparison(cases: list[Case], scene: Scene, cfd: np.ndarray | None, informed: ChallengeWeights,
+               start: tuple[float, float, float], goal: tuple[float, float, float], corridor: Box | None,
+               clearance_m: float) -> list[dict[str, Any]]:
+    """One row per plan: length, flight time, own cost, and cost and regret on the CFD challenge field.
+
+    The regret's reference is the CFD-optimal path: the exact search on the CFD challenge
+    field with the planner's clearance, whether or not a CFD plan was asked for.
+    """
     f_cfd = challenge_field(cfd, scene, informed) if cfd is not None else None
     rows = []
     for case in cases:
@@ -195,10 +210,13 @@ def comparison(cases: list[Case], scene: Scene, cfd: np.ndarray | None, informed
             row["cost_on_cfd"] = path_cost(f_cfd, plan.cells, dx=scene.dx)
             row["trajectory_cost_on_cfd"] = polyline_cost(f_cfd, pos, dx=scene.dx, origin=scene.origin)
         rows.append(row)
-    reference = next((r for r in rows if r["source"] == "cfd"), None)
-    if reference is not None:
+    if f_cfd is not None:
+        checker = ClearanceChecker(scene.occupancy, scene.dx, scene.origin, clearance_m)
+        searched = checker.inflate(f_cfd) if clearance_m > 0 else f_cfd
+        optimum = find_path(searched, start, goal, dx=scene.dx, origin=scene.origin, corridor=corridor).cost
         for row in rows:
-            row["regret"] = row["cost_on_cfd"] / reference["cost_on_cfd"] - 1.0
+            row["cfd_optimal_cost"] = optimum
+            row["regret"] = max(0.0, row["cost_on_cfd"] / optimum - 1.0)
     return rows
 
 
