@@ -182,7 +182,8 @@ def _build_kernels(sides: str, outlet: str, threads: int, vectorize: str, cache_
     # the Smagorinsky constant a run-time scalar: neither is compiled in.
     omega, c_smag = sp.Symbol("omega"), sp.Symbol("smagorinsky_constant")
     config = LBMConfig(stencil=stencil, method=Method.SRT, relaxation_rate=omega, compressible=False,
-                       zero_centered=True, subgrid_scale_model=(SubgridScaleModel.SMAGORINSKY, c_smag))
+                       zero_centered=True, continuous_equilibrium=False,
+                       subgrid_scale_model=(SubgridScaleModel.SMAGORINSKY, c_smag))
     update = create_lb_update_rule(lbm_config=config,
                                    lbm_optimisation=LBMOptimisation(symbolic_field=src, symbolic_temporary_field=dst))
     method = update.method
