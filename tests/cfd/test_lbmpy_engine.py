@@ -168,3 +168,29 @@ def test_solving_keeps_the_callers_log_level():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stderr[-2000:]
     assert out.stdout.strip().splitlines()[-1] == str(20)
+
+
+def test_empty_channel_stays_steady_while_a_box_sheds_a_wake(solver):
+    """k measures unsteadiness: ~0 in an empty channel with a steady inlet, clearly not behind a block.
+
+    The bound is 1e-4 of the inlet-top kinetic energy 1/2 U_top^2, a third of the seeded initial
+    noise's energy (3/2 (0.01 U_top)^2 = 3e-4 of it): the start-up noise must decay, not grow.
+    Measured here: 7e-7 of it (peak 1.7e-5 m^2/s^2); with lbmpy's default continuous-Maxwellian
+    D3Q19 equilibrium the peak was 2.3 m^2/s^2 (0.1 of it), growing downstream to the sponge.
+    About 4 s.
+    """
+    shape = (32, 16, 16)
+    sched = Schedule(3000, 1501, 10, check_every=500)
+    empty = solver.solve(Scene(np.zeros(shape, dtype=bool), dx=4.0), Inflow(5.0), sched, seed=1)
+    occ = np.zeros(shape, dtype=bool)
+    occ[10:14, 6:10, :6] = True
+    box = solver.solve(Scene(occ, dx=4.0), Inflow(5.0), sched, seed=1)
+    assert empty.stable and box.stable, (empty.diagnostics.reason, box.diagnostics.reason)
+    top_ke = 0.5 * float(empty.inflow.velocity(np.array([(shape[2] - 0.5) * 4.0]))[0]) ** 2
+    bound = 1e-4 * top_ke
+    body = slice(0, shape[0] - solver.buffer_cells_for(shape[0]))  # upstream of the sponge
+    assert empty.k[body].max() < bound, (empty.k[body].max(), bound)
+    wake = (slice(14, 22), slice(5, 11), slice(0, 8))
+    # Measured: wake 3.6e-3 m^2/s^2 (1.5 x bound), about 700 x the empty channel's in the same cells.
+    assert box.k[wake].mean() > 0.5 * bound, (box.k[wake].mean(), bound)
+    assert box.k[wake].mean() > 100.0 * empty.k[wake].mean()

@@ -3,7 +3,7 @@
 Lattice and boundaries (model frame, wind along +x)
     Populations live in two fp32 arrays of shape ``(nx+2, ny+2, nz+2, 19)`` (one ghost layer,
     ``fzyx`` memory layout so the x loop vectorises), zero-centred (``f - w``) for fp32
-    accuracy, incompressible equilibrium. One time step is: periodic copy of the y ghost
+    accuracy, incompressible second-order (discrete Hermite) equilibrium. One time step is: periodic copy of the y ghost
     layers (when the sides are periodic), boundary kernels writing into ghost and solid
     cells, then one fused pull-stream + collide kernel. Boundary conditions, all half-way:
 
@@ -181,6 +181,11 @@ def _build_kernels(sides: str, outlet: str, threads: int, vectorize: str, cache_
     # The relaxation rate is a per-cell field (physical value, sponge ramp, tame solids) and
     # the Smagorinsky constant a run-time scalar: neither is compiled in.
     omega, c_smag = sp.Symbol("omega"), sp.Symbol("smagorinsky_constant")
+    # The discrete second-order equilibrium, not lbmpy's default moments of the continuous
+    # Maxwellian: on D3Q19 those differ in the non-hydrodynamic moments, which SRT at tau -> 0.5
+    # leaves undamped; seeded by the initial noise they grew downstream into grid-scale
+    # unsteadiness (empty-channel k 0.005 -> 2 m^2/s^2 over 40 cells; 1e-5 with this one). It
+    # is also the equilibrium that _equilibrium initialises with, and XLB's.
     config = LBMConfig(stencil=stencil, method=Method.SRT, relaxation_rate=omega, compressible=False,
                        zero_centered=True, continuous_equilibrium=False,
                        subgrid_scale_model=(SubgridScaleModel.SMAGORINSKY, c_smag))
