@@ -9,13 +9,16 @@ on a loaded 2-core CPU.
 Measured here (December 2026, xlb 0.3.1 / jax 0.10.1, lbmpy 2.0, seed 1), normalised L2
 difference ||a_xlb - a_lbmpy||_2 / ||a_lbmpy||_2 over fluid cells:
 
-    mean velocity (u, v, w together) 0.090;  u 0.078,  v 0.54,  w 0.56;  k 0.99
+    mean velocity (u, v, w together) 0.040;  u 0.030,  v 0.28,  w 0.33;  k 0.67
 
 v and w are small (their norms are a few % of u's), so their relative differences are large
-although their absolute ones are as small as u's. k does not agree: lbmpy's k grows
-downstream at every height, in the *empty* channel too (0.005 -> 2.0 m^2/s^2 across 40 cells
-at C = 0.2, 0.4 at C = 0.3), while XLB's stays near 0.01 away from the block. That growth is
-an lbmpy-side effect to investigate, so only the mean velocity is pinned here; k is reported.
+although their absolute ones are as small as u's. k: mean over the block's wake (12 cells
+behind it, block width, up to 2 cells above the roof) 0.0226 m^2/s^2 lbmpy, 0.0198 XLB;
+mean over all fluid cells 0.0031 lbmpy, 0.0106 XLB (XLB keeps a background of about 0.01
+upstream of the block, lbmpy about 1e-4), both far below the inlet top's 1/2 U^2 = 27.5.
+Before the lbmpy engine used the discrete D3Q19 equilibrium (it had lbmpy's default
+continuous-Maxwellian one), lbmpy's k grew downstream at every height, in the empty channel
+too (0.005 -> 2.0 m^2/s^2 across 40 cells), k's nL2 was 0.99 and the mean velocity's 0.090.
 """
 
 from __future__ import annotations
@@ -58,8 +61,8 @@ def test_xlb_agrees_with_lbmpy_on_a_box_building():
     k = _nl2(res.fields[3], ref.fields[3], fluid)
     print(f"\nnL2 mean velocity {overall:.4f}; u, v, w {per_channel[0]:.4f} {per_channel[1]:.4f} "
           f"{per_channel[2]:.4f}; k {k:.4f}; MLUPS lbmpy {ref.diagnostics.mlups:.1f} xlb {res.diagnostics.mlups:.2f}")
-    assert overall < 0.15
-    assert per_channel[0] < 0.13
+    assert overall < 0.08
+    assert per_channel[0] < 0.06
     # The cross components are small: bound their difference against the streamwise scale instead.
     for i in (1, 2):
         assert np.linalg.norm((res.fields[i] - ref.fields[i])[fluid]) < 0.1 * np.linalg.norm(ref.fields[0][fluid])
@@ -67,3 +70,14 @@ def test_xlb_agrees_with_lbmpy_on_a_box_building():
     wake = (slice(nx // 4 + h, nx // 4 + h + 4), slice(ny // 2 - 1, ny // 2 + 1), 0)
     assert res.u[wake].mean() < 0.0 and ref.u[wake].mean() < 0.0
     assert np.isfinite(k) and np.all(res.k >= 0.0)
+    # k is unsteadiness: small everywhere against the inlet top's kinetic energy (lbmpy's was
+    # ~1 m^2/s^2 on average before its equilibrium was fixed) ...
+    top_ke = 0.5 * float(Inflow(5.0).velocity(np.array([(nz - 0.5) * scene.dx]))[0]) ** 2
+    assert res.k[fluid].mean() < 1e-3 * top_ke and ref.k[fluid].mean() < 1e-3 * top_ke
+    # ... and the block's wake carries the same k in both engines.
+    behind = (slice(nx // 4 + h, nx // 4 + h + 12), slice(ny // 2 - h // 2, ny // 2 + h // 2), slice(0, h + 2))
+    ratio = ref.k[behind].mean() / res.k[behind].mean()
+    print(f"wake k lbmpy {ref.k[behind].mean():.4f} xlb {res.k[behind].mean():.4f} (ratio {ratio:.2f}); "
+          f"fluid-mean k lbmpy {ref.k[fluid].mean():.4f} xlb {res.k[fluid].mean():.4f}; 1/2 U_top^2 {top_ke:.1f}")
+    assert 0.67 < ratio < 1.5
+    assert k < 0.85
