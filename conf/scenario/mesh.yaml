@@ -17,3 +17,4 @@ inflow:
   z_ref: 10.0
 proximity_sigma_m: 8.0    # [m] width of the challenge's obstacle-proximity kernel
 clearance_m: 2.0          # [m] kept from buildings and the floor
+poly4d_error_m: null      # city-scale flights do not fit a Crazyflie's 31 pieces: no Poly4D export

@@ -19,3 +19,4 @@ inflow:
   z_ref: 1.0            # [m] height where the profile equals `speed`
 proximity_sigma_m: 0.15   # [m] width of the challenge's obstacle-proximity kernel
 clearance_m: 0.1          # [m] vehicle radius with prop guards plus a margin
+poly4d_error_m: 0.02      # [m] Crazyflie Poly4D pieces within 2 cm of the trajectory

@@ -117,3 +117,19 @@ def test_plan_script_exits_non_zero_with_the_reason(tmp_path):
                           timeout=300)
     assert proc.returncode == 1 and "inside a building" in proc.stderr
     assert not list(tmp_path.glob("plan_*"))
+
+
+def test_naive_plan_over_a_real_osm_tile(tmp_path):
+    from windplan.tasks.scenes import build_scene
+
+    overrides = ["scenario=helsinki", "scenario.dx=8.0", "scenario.shape=[64,64,16]", "scenario.footprint=400.0"]
+    scene = build_scene(_compose("plan", [*overrides, "paths.output_dir=unused"]).scenario)
+    x0, y0, _ = scene.origin
+    start, goal = [x0 + 20.0, y0 + 20.0, 30.0], [x0 + 490.0, y0 + 490.0, 30.0]
+    rows = run(_compose("plan", [*overrides, "source=naive", f"start={start}", f"goal={goal}",
+                                 f"paths.output_dir={tmp_path}", f"cfd_flow={tmp_path / 'none.h5'}"]))
+    plan = load_plan(tmp_path / "plan_naive.json")
+    _, pos = plan.trajectory.sample(0.5)
+    assert not scene.occupancy[tuple(np.floor((pos - scene.origin) / scene.dx).astype(int).T)].any()
+    assert rows[0]["path_length_m"] >= np.linalg.norm(np.subtract(goal, start))
+    assert plan.poly4d == [] and not (tmp_path / "plan_naive.poly4d").exists()  # no Crazyflie export at city scale

@@ -242,7 +242,8 @@ def write_outputs(out: Path, scene: Scene, corridor: Box | None, cases: list[Cas
         assert case.plan is not None
         case.plan.save_json(out / f"plan_{case.source}.json")
         case.plan.save_csv(out / f"plan_{case.source}.csv")
-        (out / f"plan_{case.source}.poly4d").write_bytes(pack_poly4d(case.plan.poly4d))
+        if case.plan.poly4d:  # Crazyflie trajectory memory, ready to upload
+            (out / f"plan_{case.source}.poly4d").write_bytes(pack_poly4d(case.plan.poly4d))
     (out / "comparison.json").write_text(json.dumps(rows, indent=2))
     buf = io.StringIO()
     writer = csv.DictWriter(buf, fieldnames=sorted({k for r in rows for k in r}))
