@@ -51,9 +51,8 @@ from windplan.cfd.solver import (
     FlowResult,
     check_model_domain,
     model_scene_for,
+    run_schedule,
     still_air_result,
-    unstable_fields,
-    world_result,
 )
 from windplan.cfd.units import LatticeUnits, check_finite
 from windplan.geometry.scene import Scene
@@ -622,47 +621,11 @@ class LbmpySolver:
             # The exact solution of still air is no flow; stepping it would only add round-off.
             return still_air_result(scene, inflow, schedule, self.name, inflow.lattice_units(scene.dx, scene.extent[2]))
         sim = self._simulation(model, inflow, seed)
-        setup = time.perf_counter() - t_setup
-        diag = Diagnostics(engine=self.name, setup_time_s=setup, units=sim.units.summary())
+        diag = Diagnostics(engine=self.name, units=sim.units.summary())
         diag.extra = {"options": self.summary(), "vectorize": sim.kernels.vectorize, "threads": sim.kernels.threads,
                       "buffer_cells": sim.buffer_cells, "links": sim.link_counts,
                       "kernel_load_s": sim.kernels.compile_time_s}
-
-        samples = set(int(s) for s in schedule.sample_steps)
-        events = sorted(samples | set(range(schedule.check_every, schedule.total_steps + 1, schedule.check_every))
-                        | {schedule.total_steps})
-        lo, hi, peak = math.inf, -math.inf, 0.0
-        t0 = time.perf_counter()
-        try:
-            for event in events:
-                sim.run(event - sim.step)
-                if event in samples:
-                    sim.accumulate()
-                if event % schedule.check_every == 0 or event == schedule.total_steps:
-                    res = sim.check()
-                    diag.density_history.append((res.step, res.density_mean))
-                    if res.stable or not math.isnan(res.peak_velocity):
-                        lo, hi = min(lo, res.density_min), max(hi, res.density_max)
-                        peak = max(peak, res.peak_velocity)
-                    if not res.stable:
-                        diag.stable, diag.reason = False, res.reason
-                        break
-        except Exception as exc:  # a kernel failure must not lose the verdict either
-            diag.stable, diag.reason = False, f"engine error at step {sim.step}: {type(exc).__name__}: {exc}"
-        wall = time.perf_counter() - t0
-        diag.steps, diag.wall_time_s, diag.samples = sim.step, wall, sim.samples
-        diag.mlups = float(np.prod(sim.shape)) * sim.step / wall / 1e6 if wall > 0 else 0.0
-        diag.density_min = lo if math.isfinite(lo) else math.nan
-        diag.density_max = hi if math.isfinite(hi) else math.nan
-        diag.peak_lattice_velocity = peak
-        if not diag.stable:
-            return FlowResult(unstable_fields(scene), scene, inflow, schedule, diag)
-        mean, tke = sim.averages()
-        if not (np.isfinite(mean[:, sim.fluid]).all() and np.isfinite(tke[sim.fluid]).all()):
-            diag.stable, diag.reason = False, "non-finite time averages"
-            return FlowResult(unstable_fields(scene), scene, inflow, schedule, diag)
-        fields = world_result(model, scene, mean, tke, sim.units)
-        return FlowResult(fields, scene, inflow, schedule, diag)
+        return run_schedule(sim, model, scene, inflow, schedule, diag, t_setup)
 
     def summary(self) -> dict[str, Any]:
         """Plain-data options for logs and JSON."""

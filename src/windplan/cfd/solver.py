@@ -17,6 +17,8 @@ by accident. Callers must reject such results (``result.stable``).
 from __future__ import annotations
 
 import importlib.util
+import math
+import time
 from dataclasses import asdict, dataclass, field
 from typing import Any, Protocol, runtime_checkable
 
@@ -242,6 +244,77 @@ def still_air_result(scene: Scene, inflow: Inflow, schedule: Schedule, engine: s
     diag = Diagnostics(engine=engine, stable=True, reason="stable", units=units.summary(),
                        extra={"still_air": "incident speed 0 m/s: exact zero fields, no time steps"})
     return FlowResult(np.zeros((4, *scene.shape), dtype=np.float32), scene, inflow, schedule, diag)
+
+
+class Simulation(Protocol):
+    """What an engine's prepared simulation offers :func:`run_schedule` (model frame, lattice units)."""
+
+    step: int
+    samples: int
+    shape: tuple[int, int, int]
+    fluid: np.ndarray
+    units: LatticeUnits
+
+    def run(self, steps: int) -> None: ...
+
+    def accumulate(self) -> None: ...
+
+    def check(self) -> Any: ...
+
+    def averages(self) -> tuple[np.ndarray, np.ndarray]: ...
+
+
+def run_schedule(sim: Simulation, model_scene: Scene, scene: Scene, inflow: Inflow, schedule: Schedule,
+                 diag: Diagnostics, t_setup: float, first_run_compiles: bool = False) -> FlowResult:
+    """Step ``sim`` through ``schedule`` (averaging, stability checks) and turn it into a :class:`FlowResult`.
+
+    Shared by the engines. ``sim.check()`` returns an object with ``step``, ``density_mean``,
+    ``density_min``, ``density_max``, ``peak_velocity``, ``stable`` and ``reason``. An
+    instability or an exception inside the engine ends the run with ``stable=False`` and the
+    reason (never an exception that loses it). ``t_setup`` is when set-up began
+    (``time.perf_counter()``); with ``first_run_compiles`` the first call of ``sim.run``
+    (a JIT compilation) also counts as set-up.
+    """
+    samples = {int(s) for s in schedule.sample_steps}
+    events = sorted(samples | set(range(schedule.check_every, schedule.total_steps + 1, schedule.check_every))
+                    | {schedule.total_steps})
+    lo, hi, peak = math.inf, -math.inf, 0.0
+    t0 = time.perf_counter()
+    first_run_s = 0.0
+    try:
+        for n, event in enumerate(events):
+            sim.run(event - sim.step)
+            if n == 0:
+                first_run_s = time.perf_counter() - t0
+            if event in samples:
+                sim.accumulate()
+            if event % schedule.check_every == 0 or event == schedule.total_steps:
+                res = sim.check()
+                diag.density_history.append((res.step, res.density_mean))
+                if res.stable or not math.isnan(res.peak_velocity):
+                    lo, hi = min(lo, res.density_min), max(hi, res.density_max)
+                    peak = max(peak, res.peak_velocity)
+                if not res.stable:
+                    diag.stable, diag.reason = False, res.reason
+                    break
+    except Exception as exc:  # a kernel or XLA failure must not lose the verdict either
+        diag.stable, diag.reason = False, f"engine error at step {sim.step}: {type(exc).__name__}: {exc}"
+    wall = time.perf_counter() - t0
+    diag.setup_time_s = (t0 - t_setup) + (first_run_s if first_run_compiles else 0.0)
+    if first_run_compiles:
+        diag.extra["jit_first_call_s"] = first_run_s
+    diag.steps, diag.wall_time_s, diag.samples = sim.step, wall, sim.samples
+    diag.mlups = float(np.prod(sim.shape)) * sim.step / wall / 1e6 if wall > 0 else 0.0
+    diag.density_min = lo if math.isfinite(lo) else math.nan
+    diag.density_max = hi if math.isfinite(hi) else math.nan
+    diag.peak_lattice_velocity = peak
+    if not diag.stable:
+        return FlowResult(unstable_fields(scene), scene, inflow, schedule, diag)
+    mean, tke = sim.averages()
+    if not (np.isfinite(mean[:, sim.fluid]).all() and np.isfinite(tke[sim.fluid]).all()):
+        diag.stable, diag.reason = False, "non-finite time averages"
+        return FlowResult(unstable_fields(scene), scene, inflow, schedule, diag)
+    return FlowResult(world_result(model_scene, scene, mean, tke, sim.units), scene, inflow, schedule, diag)
 
 
 # --- engine selection --------------------------------------------------------------------------
