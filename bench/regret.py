@@ -1,6 +1,6 @@
 """Path regret of surrogate-informed plans on held-out geometry, judged on the CFD field.
 
-    python bench/regret.py [--checkpoint data/models/surrogate_cpu_small.ckpt]
+    python bench/regret.py [--checkpoint data/models/surrogate_cpu_small.pt]
                            [--data datasets/dataset-v1] [--dx 0.125] [--pairs 24]
 
 For every held-out (test-split) sample of the dataset, with the split the surrogate was
@@ -50,7 +50,7 @@ def draw_pairs(checker: ClearanceChecker, rng: np.random.Generator, n: int, min_
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--checkpoint", default=ROOT / "data" / "models" / "surrogate_cpu_small.ckpt", type=Path)
+    parser.add_argument("--checkpoint", default=ROOT / "data" / "models" / "surrogate_cpu_small.pt", type=Path)
     parser.add_argument("--data", default=ROOT / "datasets" / "dataset-v1", type=Path)
     parser.add_argument("--dx", default=0.125, type=float)
     parser.add_argument("--pairs", default=24, type=int, help="start/goal pairs in all (>= 20)")

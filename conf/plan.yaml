@@ -16,7 +16,7 @@ start: ${scenario.start}
 goal: ${scenario.goal}
 speed: ${scenario.speed}                  # [m/s]
 wind_from_deg: ${scenario.wind_from_deg}  # [deg], meteorological
-checkpoint: ${paths.data_dir}/models/surrogate_cpu_small.ckpt
+checkpoint: ${paths.data_dir}/models/surrogate_cpu_small.pt   # see the model card in README.md
 # The CFD wind of the scene (a flow shard from simulate.py); plans are judged on it when present.
 cfd_flow: ${paths.data_dir}/flows/${scenario.name}.h5
 judge_on_cfd: true

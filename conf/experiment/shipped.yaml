@@ -1,5 +1,5 @@
 # @package _global_
-# The shipped surrogate, data/models/surrogate_cpu_small.ckpt: cpu_small trained on this CPU on
+# The shipped surrogate, data/models/surrogate_cpu_small.pt: cpu_small trained on this CPU on
 # the wind-tunnel variants of the project's dataset (python simulate.py campaign=dataset), the
 # grid plan.py uses for the tunnel scenes (40 x 24 x 24 at 0.125 m).
 #   python train.py experiment=shipped
