@@ -173,3 +173,22 @@ def test_a_directory_mixing_spacings_needs_a_choice(tmp_path):
     dm = ShardDataModule(tmp_path, dx=4.0, val=0, test=0, augment=False)
     dm.prepare_split()
     assert dm.dx == 4.0 and len(dm.refs) == 2
+
+
+def test_statistics_are_of_speed_scaled_targets():
+    from windplan.data.stats import SPEED_FLOOR, speed_scale_factors
+
+    rng = np.random.default_rng(0)
+    shape = rng.normal(1.0, 0.3, size=(4, 6, 5, 4))
+    shape[3] = np.abs(shape[3])
+    fluid = np.ones((6, 5, 4), dtype=bool)
+    sdf = np.ones((6, 5, 4), dtype=np.float32)
+    samples = []
+    for speed in (2.0, 5.0):
+        fields = shape * speed_scale_factors([speed])[0][:, None, None, None]
+        samples.append((sdf, fields.astype(np.float32), fluid, speed))
+    stats = compute_stats(samples, dx=1.0)
+    # Flow that scales with the incident speed has the statistics of its shape alone.
+    np.testing.assert_allclose(stats.mean, shape.reshape(4, -1).mean(axis=1), rtol=1e-5)
+    np.testing.assert_allclose(stats.std, shape.reshape(4, -1).std(axis=1), rtol=1e-4)
+    assert speed_scale_factors([0.0])[0].tolist() == [SPEED_FLOOR] * 3 + [SPEED_FLOOR**2]

@@ -22,7 +22,8 @@ def test_checkpoint_is_self_describing_and_round_trips(trained_checkpoint, shard
     dm.prepare_split()
     sdf, _, _ = read_model_frame(dm.split["val"][0])
     with torch.no_grad():
-        expected = module.denormalise(module(torch.from_numpy(sdf)[None, None], torch.tensor([3.0])))[0].numpy()
+        speed = torch.tensor([3.0])
+        expected = module.denormalise(module(torch.from_numpy(sdf)[None, None], speed), speed)[0].numpy()
     np.testing.assert_allclose(surrogate.predict_model_frame(sdf, 3.0), expected, rtol=1e-5, atol=1e-6)
     # The trained speed conditioning matters after training steps.
     assert not np.allclose(surrogate.predict_model_frame(sdf, 1.0), surrogate.predict_model_frame(sdf, 5.0))
@@ -109,4 +110,5 @@ def test_loss_ignores_solids_and_padding(shard_dir):
     pred = torch.randn_like(batch["fields"])
     changed = batch["fields"].clone()
     changed[batch["fluid"].expand_as(changed) == 0] = 1e3
-    assert torch.equal(module._loss(pred, batch["fields"], batch["fluid"]), module._loss(pred, changed, batch["fluid"]))
+    speed = batch["speed"]
+    assert torch.equal(module._loss(pred, batch["fields"], batch["fluid"], speed), module._loss(pred, changed, batch["fluid"], speed))

@@ -5,7 +5,12 @@ They travel inside every checkpoint as plain floats and lists (so that
 normalised values:
 
     sdf_n = sdf / sdf_scale,   height_n = z / height_scale,   speed_n = speed / speed_scale,
-    target_n[c] = (target[c] - mean[c]) / std[c]              (c in u, v, w, k)
+    target_n[c] = (target[c] / s_c(U) - mean[c]) / std[c]     (c in u, v, w, k)
+
+with the **incident-speed scaling** s_c(U) = max(U, SPEED_FLOOR) for the velocities and its
+square for k: at these Reynolds numbers bluff-body flow scales with the incident speed, so
+the network learns the speed-free shape of the flow and FiLM only the residual effect of
+speed (the "mean field scaled by speed" baseline is this scaling applied to the training mean).
 """
 
 from __future__ import annotations
@@ -18,6 +23,16 @@ import numpy as np
 
 from windplan.conventions import FIELD_CHANNELS
 from windplan.data.errors import DataError
+
+#: Speeds [m/s] below this scale like it: still-air targets are exact zeros either way.
+SPEED_FLOOR = 0.1
+
+
+def speed_scale_factors(speed: Any, channels: tuple[str, ...] | list[str] = FIELD_CHANNELS) -> np.ndarray:
+    """Per-channel factors ``(B, C)`` of the incident-speed scaling for speeds ``(B,)`` [m/s]:
+    ``max(U, SPEED_FLOOR)`` for u, v, w and its square for k."""
+    u = np.maximum(np.asarray(speed, dtype=np.float64).reshape(-1), SPEED_FLOOR)
+    return np.stack([u**2 if c == "k" else u for c in channels], axis=1)
 
 
 @dataclass(frozen=True)
@@ -80,8 +95,8 @@ def compute_stats(samples: Iterable[tuple[np.ndarray, np.ndarray, np.ndarray, fl
     """Statistics of model-frame samples ``(sdf, fields, fluid, speed)``, accumulated in float64.
 
     ``sdf`` and ``fluid`` are ``(nx, ny, nz)``, ``fields`` ``(4, nx, ny, nz)``, ``speed`` [m/s].
-    A channel that is constant over the fluid cells (e.g. all speeds 0) gets std 1, so that
-    normalising never divides by zero.
+    Targets are divided by :func:`speed_scale_factors` first. A channel that is constant over
+    the fluid cells (e.g. all speeds 0) gets std 1, so that normalising never divides by zero.
     """
     n = 0
     cells = 0
@@ -91,7 +106,7 @@ def compute_stats(samples: Iterable[tuple[np.ndarray, np.ndarray, np.ndarray, fl
     speeds: list[float] = []
     height = 0.0
     for sdf, fields, fluid, speed in samples:
-        vals = fields[:, fluid].astype(np.float64)
+        vals = fields[:, fluid].astype(np.float64) / speed_scale_factors(speed)[0][:, None]
         d = sdf[fluid].astype(np.float64)
         cells += vals.shape[1]
         s1 += vals.sum(axis=1)

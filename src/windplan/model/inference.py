@@ -27,7 +27,7 @@ import torch
 
 from windplan.conventions import FIELD_CHANNELS
 from windplan.data.errors import DataError
-from windplan.data.stats import NormStats
+from windplan.data.stats import NormStats, speed_scale_factors
 from windplan.data.transforms import fit_grid, padded_shape, unfit_grid
 from windplan.geometry.rotation import fields_to_world, to_model_frame
 from windplan.geometry.scene import Scene
@@ -120,7 +120,9 @@ class Surrogate:
         pred_n = self.net(x, s / self.stats.speed_scale)
         mean = torch.tensor(self.stats.mean, device=self.device).view(1, -1, 1, 1, 1)
         std = torch.tensor(self.stats.std, device=self.device).view(1, -1, 1, 1, 1)
-        pred = (pred_n * std + mean)[0].float().cpu().numpy()
+        factors = torch.as_tensor(speed_scale_factors([float(speed)], list(self.channels)), dtype=mean.dtype,
+                                  device=self.device).view(1, -1, 1, 1, 1)
+        pred = ((pred_n * std + mean) * factors)[0].float().cpu().numpy()
         return unfit_grid(pred, sdf.shape)
 
     def predict(self, scene: Scene, speed: float, wind_from_deg: float) -> np.ndarray:

@@ -18,7 +18,7 @@ import torch
 
 from windplan import __version__
 from windplan.conventions import FIELD_CHANNELS
-from windplan.data.stats import NormStats
+from windplan.data.stats import NormStats, speed_scale_factors
 from windplan.model.film_unet import FilmUNet
 from windplan.model.metrics import normalised_l2
 from windplan.model.schema import CHECKPOINT_FORMAT, CHECKPOINT_KEY, normalise_inputs
@@ -99,30 +99,35 @@ class SurrogateModule(L.LightningModule):
         x = normalise_inputs(sdf, self.hparams.dx, self.stats)
         return self.net(x, speed / self.stats.speed_scale)
 
-    def denormalise(self, pred: torch.Tensor) -> torch.Tensor:
-        """Normalised ``(B, C, ...)`` -> physical units (u, v, w [m/s], k [m^2/s^2])."""
-        return pred * self.std + self.mean
+    def _speed_factors(self, speed: torch.Tensor) -> torch.Tensor:
+        factors = speed_scale_factors(speed.detach().cpu().numpy(), list(self.hparams.channels))
+        return torch.as_tensor(factors, dtype=self.mean.dtype, device=self.mean.device).view(*factors.shape, 1, 1, 1)
 
-    def normalise(self, fields: torch.Tensor) -> torch.Tensor:
-        return (fields - self.mean) / self.std
+    def denormalise(self, pred: torch.Tensor, speed: torch.Tensor) -> torch.Tensor:
+        """Normalised ``(B, C, ...)`` at incident speeds ``(B,)`` [m/s] -> physical units (u, v, w [m/s], k [m^2/s^2])."""
+        return (pred * self.std + self.mean) * self._speed_factors(speed)
+
+    def normalise(self, fields: torch.Tensor, speed: torch.Tensor) -> torch.Tensor:
+        return (fields / self._speed_factors(speed) - self.mean) / self.std
 
     # --- steps ---------------------------------------------------------------------------
-    def _loss(self, pred_n: torch.Tensor, fields: torch.Tensor, fluid: torch.Tensor) -> torch.Tensor:
+    def _loss(self, pred_n: torch.Tensor, fields: torch.Tensor, fluid: torch.Tensor, speed: torch.Tensor) -> torch.Tensor:
         """Mean squared error of the normalised targets over fluid cells (padding and solids excluded)."""
-        err = torch.square(pred_n - self.normalise(fields)) * fluid
+        err = torch.square(pred_n - self.normalise(fields, speed)) * fluid
         return err.sum() / (fluid.sum().clamp_min(1.0) * pred_n.shape[1])
 
     def training_step(self, batch: dict[str, Any], batch_idx: int) -> torch.Tensor:
         pred_n = self(batch["sdf"], batch["speed"])
-        loss = self._loss(pred_n, batch["fields"], batch["fluid"])
+        loss = self._loss(pred_n, batch["fields"], batch["fluid"], batch["speed"])
         self.log("train/loss", loss, prog_bar=True, batch_size=batch["sdf"].shape[0])
         return loss
 
     def _evaluate(self, batch: dict[str, Any], stage: str) -> None:
         pred_n = self(batch["sdf"], batch["speed"])
         bsz = batch["sdf"].shape[0]
-        self.log(f"{stage}/loss", self._loss(pred_n, batch["fields"], batch["fluid"]), batch_size=bsz, sync_dist=True)
-        pred = self.denormalise(pred_n) * batch["fluid"]
+        self.log(f"{stage}/loss", self._loss(pred_n, batch["fields"], batch["fluid"], batch["speed"]), batch_size=bsz,
+                 sync_dist=True)
+        pred = self.denormalise(pred_n, batch["speed"]) * batch["fluid"]
         for name, chans in [("nl2", None), *((f"nl2_{c}", [i]) for i, c in enumerate(self.hparams.channels))]:
             nl2, valid = normalised_l2(pred, batch["fields"], batch["fluid"], chans)
             n = int(valid.sum())
