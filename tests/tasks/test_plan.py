@@ -133,3 +133,17 @@ def test_naive_plan_over_a_real_osm_tile(tmp_path):
     assert not scene.occupancy[tuple(np.floor((pos - scene.origin) / scene.dx).astype(int).T)].any()
     assert rows[0]["path_length_m"] >= np.linalg.norm(np.subtract(goal, start))
     assert plan.poly4d == [] and not (tmp_path / "plan_naive.poly4d").exists()  # no Crazyflie export at city scale
+
+
+SHIPPED = CONF_DIR.parent / "data" / "models" / "surrogate_cpu_small.pt"
+
+
+@pytest.mark.skipif(not SHIPPED.exists(), reason="no shipped surrogate in data/models")
+def test_the_shipped_default_plans_with_the_surrogate_and_the_naive_baseline(tmp_path):
+    rows = run(_compose("plan", [f"paths.output_dir={tmp_path}"]))
+    assert [r["source"] for r in rows] == ["surrogate", "naive"]
+    for row in rows:  # judged on the shipped CFD wind of scenario 1
+        assert row["regret"] >= 0.0 and row["cost_on_cfd"] >= row["cfd_optimal_cost"] - 1e-9
+    for source in ("surrogate", "naive"):
+        plan = load_plan(tmp_path / f"plan_{source}.json")
+        assert plan.source["source"] == source and 0 < len(plan.poly4d) <= 31
