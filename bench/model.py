@@ -101,7 +101,7 @@ def run_case(preset: str, kind: str, grid_name: str, repeats: int) -> dict[str, 
 
             def step() -> None:
                 opt.zero_grad(set_to_none=True)
-                loss = module._loss(module(s, speed), fields, fluid)
+                loss = module._loss(module(s, speed), fields, fluid, speed)
                 loss.backward()
                 opt.step()
 
