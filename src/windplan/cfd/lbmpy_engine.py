@@ -32,7 +32,6 @@ there and returns its reason (see :mod:`windplan.cfd.solver`).
 from __future__ import annotations
 
 import logging
-import math
 import os
 import threading
 import time
@@ -49,7 +48,9 @@ from windplan.cfd.solver import (
     CFD_INSTALL_HINT,
     Diagnostics,
     FlowResult,
+    StabilityCheck,
     check_model_domain,
+    check_stability,
     model_scene_for,
     run_schedule,
     still_air_result,
@@ -328,19 +329,6 @@ def _links(flags: np.ndarray, flag: int, stencil: np.ndarray) -> tuple[np.ndarra
 
 
 # --- the simulation ------------------------------------------------------------------------------
-@dataclass
-class CheckResult:
-    """Flow statistics over fluid cells at one check, in lattice units."""
-
-    step: int
-    stable: bool
-    reason: str
-    density_min: float
-    density_max: float
-    density_mean: float
-    peak_velocity: float
-
-
 class LbmpySimulation:
     """One prepared lattice simulation in the model frame; :meth:`LbmpySolver.prepare` builds it.
 
@@ -473,28 +461,12 @@ class LbmpySimulation:
         self.kernels.moments(src=self.pdfs, rho=self.rho, vel=self.vel)
         return self.rho[1:-1, 1:-1, 1:-1], self.vel[1:-1, 1:-1, 1:-1]
 
-    def check(self) -> CheckResult:
+    def check(self) -> StabilityCheck:
         """Stability statistics over fluid cells now, with the solver's thresholds applied."""
         rho, vel = self.moments()
         s = self.solver
-        with np.errstate(all="ignore"):
-            rho_f = rho[self.fluid]
-            speed2 = np.einsum("...i,...i->...", vel, vel)[self.fluid]
-            finite = bool(np.isfinite(rho_f).all() and np.isfinite(speed2).all())
-            if not finite:
-                return CheckResult(self.step, False, f"NaN/Inf in the flow at step {self.step}",
-                                   math.nan, math.nan, math.nan, math.nan)
-            peak = float(np.sqrt(speed2.max())) if speed2.size else 0.0
-            lo, hi, mean = float(rho_f.min()), float(rho_f.max()), float(rho_f.mean())
-        reason = "stable"
-        if peak > s.max_lattice_velocity:
-            reason = (f"peak lattice velocity {peak:.3f} exceeds {s.max_lattice_velocity} at step {self.step} "
-                      f"(inlet top {self.inflow.lattice_speed_top})")
-        elif lo < s.density_bounds[0] or hi > s.density_bounds[1]:
-            reason = f"density range [{lo:.4f}, {hi:.4f}] left {list(s.density_bounds)} at step {self.step}"
-        elif abs(mean - 1.0) > s.max_density_drift:
-            reason = f"mean density drifted to {mean:.4f} (limit 1 +- {s.max_density_drift}) at step {self.step}"
-        return CheckResult(self.step, reason == "stable", reason, lo, hi, mean, peak)
+        return check_stability(self.step, rho[self.fluid], vel[self.fluid], self.inflow, s.max_lattice_velocity,
+                               s.density_bounds, s.max_density_drift)
 
     def averages(self) -> tuple[np.ndarray, np.ndarray]:
         """Mean velocity ``(3, nx, ny, nz)`` and TKE ``(nx, ny, nz)`` in lattice units (float64)."""

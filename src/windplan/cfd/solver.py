@@ -246,6 +246,43 @@ def still_air_result(scene: Scene, inflow: Inflow, schedule: Schedule, engine: s
     return FlowResult(np.zeros((4, *scene.shape), dtype=np.float32), scene, inflow, schedule, diag)
 
 
+@dataclass(frozen=True)
+class StabilityCheck:
+    """Flow statistics over the fluid cells at one check, in lattice units, and the verdict."""
+
+    step: int
+    stable: bool
+    reason: str
+    density_min: float
+    density_max: float
+    density_mean: float
+    peak_velocity: float
+
+
+def check_stability(step: int, rho: np.ndarray, velocity: np.ndarray, inflow: Inflow, max_lattice_velocity: float,
+                    density_bounds: tuple[float, float], max_density_drift: float) -> StabilityCheck:
+    """The engines' instability test on the fluid cells: NaN/Inf, peak lattice speed, density range and drift.
+
+    ``rho`` is ``(n,)`` and ``velocity`` ``(n, 3)`` over the fluid cells (lattice units).
+    """
+    with np.errstate(all="ignore"):
+        speed2 = np.einsum("...i,...i->...", velocity, velocity)
+        if not (np.isfinite(rho).all() and np.isfinite(speed2).all()):
+            return StabilityCheck(step, False, f"NaN/Inf in the flow at step {step}", math.nan, math.nan, math.nan,
+                                  math.nan)
+        peak = float(np.sqrt(speed2.max())) if speed2.size else 0.0
+        lo, hi, mean = float(rho.min()), float(rho.max()), float(rho.mean())
+    reason = "stable"
+    if peak > max_lattice_velocity:
+        reason = (f"peak lattice velocity {peak:.3f} exceeds {max_lattice_velocity} at step {step} "
+                  f"(inlet top {inflow.lattice_speed_top})")
+    elif lo < density_bounds[0] or hi > density_bounds[1]:
+        reason = f"density range [{lo:.4f}, {hi:.4f}] left {list(density_bounds)} at step {step}"
+    elif abs(mean - 1.0) > max_density_drift:
+        reason = f"mean density drifted to {mean:.4f} (limit 1 +- {max_density_drift}) at step {step}"
+    return StabilityCheck(step, reason == "stable", reason, lo, hi, mean, peak)
+
+
 class Simulation(Protocol):
     """What an engine's prepared simulation offers :func:`run_schedule` (model frame, lattice units)."""
 
@@ -259,7 +296,7 @@ class Simulation(Protocol):
 
     def accumulate(self) -> None: ...
 
-    def check(self) -> Any: ...
+    def check(self) -> StabilityCheck: ...
 
     def averages(self) -> tuple[np.ndarray, np.ndarray]: ...
 
@@ -268,8 +305,7 @@ def run_schedule(sim: Simulation, model_scene: Scene, scene: Scene, inflow: Infl
                  diag: Diagnostics, t_setup: float, first_run_compiles: bool = False) -> FlowResult:
     """Step ``sim`` through ``schedule`` (averaging, stability checks) and turn it into a :class:`FlowResult`.
 
-    Shared by the engines. ``sim.check()`` returns an object with ``step``, ``density_mean``,
-    ``density_min``, ``density_max``, ``peak_velocity``, ``stable`` and ``reason``. An
+    Shared by the engines; ``sim.check()`` returns a :class:`StabilityCheck`. An
     instability or an exception inside the engine ends the run with ``stable=False`` and the
     reason (never an exception that loses it). ``t_setup`` is when set-up began
     (``time.perf_counter()``); with ``first_run_compiles`` the first call of ``sim.run``

@@ -61,7 +61,6 @@ from __future__ import annotations
 
 import contextlib
 import io
-import math
 import threading
 import time
 from dataclasses import dataclass, field
@@ -76,7 +75,9 @@ from windplan.cfd.solver import (
     XLB_INSTALL_HINT,
     Diagnostics,
     FlowResult,
+    StabilityCheck,
     check_model_domain,
+    check_stability,
     model_scene_for,
     run_schedule,
     still_air_result,
@@ -258,19 +259,6 @@ def _runner(solver: "XlbSolver", shape: tuple[int, int, int], profile: np.ndarra
 
 
 # --- the simulation -----------------------------------------------------------------------------
-@dataclass
-class XlbCheck:
-    """Flow statistics over interior fluid nodes at one check, in lattice units."""
-
-    step: int
-    stable: bool
-    reason: str
-    density_min: float
-    density_max: float
-    density_mean: float
-    peak_velocity: float
-
-
 class XlbSimulation:
     """One prepared XLB simulation in the model frame; :meth:`XlbSolver.prepare` builds it.
 
@@ -395,27 +383,13 @@ class XlbSimulation:
         self.sum_uu += u64 * u64
         self.samples += 1
 
-    def check(self) -> XlbCheck:
+    def check(self) -> StabilityCheck:
         """Stability statistics over interior fluid nodes now, with the solver's thresholds applied."""
         rho, vel = self.moments()
         s = self.solver
-        with np.errstate(all="ignore"):
-            rho_f = rho[self.interior]
-            speed2 = np.einsum("i...,i...->...", vel, vel)[self.interior]
-            if not (np.isfinite(rho_f).all() and np.isfinite(speed2).all()):
-                return XlbCheck(self.step, False, f"NaN/Inf in the flow at step {self.step}",
-                                math.nan, math.nan, math.nan, math.nan)
-            peak = float(np.sqrt(speed2.max())) if speed2.size else 0.0
-            lo, hi, mean = float(rho_f.min()), float(rho_f.max()), float(rho_f.mean())
-        reason = "stable"
-        if peak > s.max_lattice_velocity:
-            reason = (f"peak lattice velocity {peak:.3f} exceeds {s.max_lattice_velocity} at step {self.step} "
-                      f"(inlet top {self.inflow.lattice_speed_top})")
-        elif lo < s.density_bounds[0] or hi > s.density_bounds[1]:
-            reason = f"density range [{lo:.4f}, {hi:.4f}] left {list(s.density_bounds)} at step {self.step}"
-        elif abs(mean - 1.0) > s.max_density_drift:
-            reason = f"mean density drifted to {mean:.4f} (limit 1 +- {s.max_density_drift}) at step {self.step}"
-        return XlbCheck(self.step, reason == "stable", reason, lo, hi, mean, peak)
+        # Velocity is channel-first here: move the components last for the shared check.
+        return check_stability(self.step, rho[self.interior], np.moveaxis(vel, 0, -1)[self.interior], self.inflow,
+                               s.max_lattice_velocity, s.density_bounds, s.max_density_drift)
 
     def averages(self) -> tuple[np.ndarray, np.ndarray]:
         """Mean velocity ``(3, nx, ny, nz)`` and TKE ``(nx, ny, nz)`` in lattice units (float64).
