@@ -12,14 +12,7 @@ import pytest
 matplotlib.use("Agg")
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
-DATA_DIR = REPO_ROOT / "data"
 os.environ.setdefault("WINDPLAN_ROOT", str(REPO_ROOT))
-
-
-@pytest.fixture(scope="session")
-def osm_dir() -> Path:
-    """The shipped OpenStreetMap extracts (Helsinki centre, Kotka)."""
-    return DATA_DIR / "osm"
 
 
 @pytest.fixture()
