@@ -9,7 +9,7 @@ defaults:
   - model: cpu_small
   - trainer: cpu
   - callbacks: default
-  - logger: csv
+  - logger: wandb        # offline by default (conf/logger/wandb.yaml); logger=csv for plain files
   - experiment: null
   - hparams_search: null
   - debug: null

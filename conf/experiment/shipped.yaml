@@ -5,6 +5,7 @@
 #   python train.py experiment=shipped
 defaults:
   - override /model: cpu_small
+  - override /logger: csv   # how the shipped model was trained; logger=wandb works offline too
 task_name: shipped
 data:
   data_dir: ${paths.root_dir}/datasets/dataset-v1

@@ -34,8 +34,10 @@ def _compose(overrides, return_hydra_config=False):
 
 
 def _tiny(shard_dir, out, *extra):
+    # W&B is the default tracker; the tests read the CSV logger's files unless they ask for W&B.
+    logger = [] if any(e.startswith("logger=") for e in extra) else ["logger=csv"]
     return ["debug=fast", f"data.data_dir={shard_dir}", "data.val=0.17", "data.test=0.17", f"paths.output_dir={out}",
-            "model.width=4", "model.depth=3", "model.emb_dim=8", *extra]
+            "model.width=4", "model.depth=3", "model.emb_dim=8", *logger, *extra]
 
 
 def test_a_few_real_training_steps_then_eval(shard_dir, tmp_path):
@@ -101,6 +103,8 @@ def test_configs_compose_for_every_preset():
     cfg = _compose(["experiment=paper", "paths.output_dir=unused"])
     assert (cfg.model.width, cfg.model.depth, cfg.trainer.strategy) == (36, 6, "ddp")
     assert (cfg.data.val, cfg.data.test) == (256, 64) and cfg.logger.wandb.offline and not cfg.logger.wandb.log_model
+    default = _compose(["paths.output_dir=unused"])
+    assert "wandb" in default.logger and default.logger.wandb.offline  # W&B by default, offline by default
     cfg = _compose(["hparams_search=optuna", "paths.output_dir=unused"], return_hydra_config=True)
     assert cfg.hydra.sweeper._target_.endswith("OptunaSweeper") and "model.lr" in cfg.hydra.sweeper.params
 
