@@ -12,6 +12,8 @@ from windplan.data.stats import NormStats
 #: Key of the plain-data description in every checkpoint: ``format``, ``windplan_version``,
 #: ``net`` (FilmUNet keyword arguments), ``stats`` (NormStats.as_dict), ``dx`` [m], ``channels``.
 CHECKPOINT_KEY = "windplan_surrogate"
+#: Format 1: outputs are normalised targets scaled by the incident speed
+#: (:func:`windplan.data.stats.speed_scale_factors`); a change of that meaning bumps the format.
 CHECKPOINT_FORMAT = 1
 
 
