@@ -20,7 +20,7 @@ from windplan.planning.crazyflie import (
 from windplan.planning.errors import PlanningError
 from windplan.planning.plan import PLAN_FORMAT, PLAN_VERSION, Plan, load_plan, plan_flight
 from windplan.planning.safety import ClearanceChecker
-from windplan.planning.search import PathResult, find_path, path_cost, polyline_cost
+from windplan.planning.search import PathResult, check_endpoint, find_path, path_cost, polyline_cost
 from windplan.planning.shortcut import shortcut
 from windplan.planning.trajectory import Trajectory, fit_trajectory, trapezoid_times
 
@@ -36,6 +36,7 @@ __all__ = [
     "PlanningError",
     "Poly4DPiece",
     "Trajectory",
+    "check_endpoint",
     "evaluate_poly4d",
     "find_path",
     "fit_poly4d",

@@ -167,6 +167,35 @@ def _as_point(name: str, point: object) -> np.ndarray:
     return p
 
 
+def check_endpoint(
+    name: str,
+    point: object,
+    impassable: np.ndarray,
+    *,
+    dx: float,
+    origin: tuple[float, float, float] | np.ndarray = (0.0, 0.0, 0.0),
+    corridor: Box | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Check a start or goal point [m] against the grid: ``(point, cell index)`` or :class:`PlanningError`.
+
+    ``impassable`` is a boolean ``(nx, ny, nz)`` grid (building cells, or a cost's infinite
+    cells). The point must be three finite coordinates inside the domain and the corridor, in
+    a passable cell.
+    """
+    p = _as_point(name, point)
+    org = _as_point("origin", origin)
+    shape = np.shape(impassable)
+    domain = Box(tuple(org), tuple(org + np.asarray(shape) * dx))
+    if not domain.contains(p):
+        raise PlanningError(f"{name} {tuple(p)} lies outside the domain {domain.as_dict()}")
+    if corridor is not None and not corridor.contains(p):
+        raise PlanningError(f"{name} {tuple(p)} lies outside the corridor {corridor.as_dict()}")
+    idx = point_to_index(p, org, dx, shape)
+    if impassable[tuple(idx)]:
+        raise PlanningError(f"{name} cell {tuple(int(v) for v in idx)} is impassable: it lies inside a building")
+    return p, idx
+
+
 def check_cost(cost: np.ndarray, name: str = "cost") -> np.ndarray:
     """Return ``cost`` as float64 ``(nx, ny, nz)`` after checking it is a valid cost field.
 
@@ -259,19 +288,9 @@ def find_path(
     c = check_cost(cost)
     org = _as_point("origin", origin)
     shape = c.shape
-    p_start = _as_point("start", start)
-    p_goal = _as_point("goal", goal)
-    domain = Box(tuple(org), tuple(org + np.asarray(shape) * dx))
-    for name, p in (("start", p_start), ("goal", p_goal)):
-        if not domain.contains(p):
-            raise PlanningError(f"{name} {tuple(p)} lies outside the domain {domain.as_dict()}")
-        if corridor is not None and not corridor.contains(p):
-            raise PlanningError(f"{name} {tuple(p)} lies outside the corridor {corridor.as_dict()}")
-    s_idx = point_to_index(p_start, org, dx, shape)
-    g_idx = point_to_index(p_goal, org, dx, shape)
-    for name, idx in (("start", s_idx), ("goal", g_idx)):
-        if not np.isfinite(c[tuple(idx)]):
-            raise PlanningError(f"{name} cell {tuple(int(v) for v in idx)} is impassable (inside a building)")
+    impassable = ~np.isfinite(c)
+    p_start, s_idx = check_endpoint("start", start, impassable, dx=dx, origin=org, corridor=corridor)
+    p_goal, g_idx = check_endpoint("goal", goal, impassable, dx=dx, origin=org, corridor=corridor)
 
     if corridor is None:
         lo, hi = np.zeros(3, np.int64), np.asarray(shape, np.int64) - 1

@@ -24,11 +24,12 @@ import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
 from windplan.challenge import ChallengeWeights, flight_challenge, no_fly_zone
-from windplan.geometry import Box, GeometryError, Scene
+from windplan.geometry import Box, Scene
 from windplan.planning import (
     ClearanceChecker,
     Plan,
     PlanningError,
+    check_endpoint,
     find_path,
     pack_poly4d,
     path_cost,
@@ -114,24 +115,15 @@ def challenge_field(flow: np.ndarray | None, scene: Scene, weights: ChallengeWei
     return flight_challenge(flow[:3], flow[3], scene.occupancy, scene.dx, weights)
 
 
-def _point(value: Any, name: str) -> tuple[float, float, float]:
+def _endpoint(value: Any, name: str, scene: Scene, corridor: Box | None) -> tuple[float, float, float]:
+    """Check a start or goal before any field is computed, with the planner's own checks."""
     if value is None:
         raise PlanTaskError(f"{name} is not set: give {name}=[x,y,z] in metres")
-    p = tuple(float(v) for v in value)
-    if len(p) != 3 or not all(np.isfinite(p)):
-        raise PlanTaskError(f"{name} must be three finite coordinates [m], got {list(value)}")
-    return p  # type: ignore[return-value]
-
-
-def _check_endpoint(p: tuple[float, float, float], name: str, scene: Scene, corridor: Box | None) -> None:
     try:
-        idx = scene.index_of(p)
-    except GeometryError as exc:
-        raise PlanTaskError(f"{name} {p}: {exc}") from None
-    if scene.occupancy[idx]:
-        raise PlanTaskError(f"{name} {p} is inside a building")
-    if corridor is not None and not corridor.contains(np.asarray(p)):
-        raise PlanTaskError(f"{name} {p} lies outside the corridor {corridor.as_dict()}")
+        p, _ = check_endpoint(name, list(value), scene.occupancy, dx=scene.dx, origin=scene.origin, corridor=corridor)
+    except PlanningError as exc:
+        raise PlanTaskError(str(exc)) from None
+    return (float(p[0]), float(p[1]), float(p[2]))
 
 
 def compute(cfg: DictConfig) -> tuple[Scene, Box | None, list[Case], list[dict[str, Any]], Any]:
@@ -139,9 +131,7 @@ def compute(cfg: DictConfig) -> tuple[Scene, Box | None, list[Case], list[dict[s
     spec = OmegaConf.to_container(cfg.scenario, resolve=True)
     scene = build_scene(spec)
     corridor = corridor_of(spec)
-    start, goal = _point(cfg.start, "start"), _point(cfg.goal, "goal")
-    for name, p in (("start", start), ("goal", goal)):
-        _check_endpoint(p, name, scene, corridor)
+    start, goal = _endpoint(cfg.start, "start", scene, corridor), _endpoint(cfg.goal, "goal", scene, corridor)
     speed, wind_from = float(cfg.speed), float(cfg.wind_from_deg)
     weight_spec = {k: v for k, v in OmegaConf.to_container(cfg.challenge, resolve=True).items() if k != "no_fly_quantile"}
     try:
