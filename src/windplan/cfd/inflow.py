@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from windplan.cfd.errors import CfdError
-from windplan.cfd.units import AIR_VISCOSITY, STILL_AIR_NOMINAL_SPEED, LatticeUnits, check_finite
+from windplan.cfd.units import AIR_VISCOSITY, STILL_AIR_NOMINAL_SPEED, LatticeUnits, check_finite, check_lattice_speed
 
 #: von Karman's constant.
 KAPPA: float = 0.41
@@ -73,10 +73,7 @@ class Inflow:
         object.__setattr__(self, "wind_from_deg", check_finite("wind_from_deg", self.wind_from_deg))
         object.__setattr__(self, "z0", check_finite("roughness length z0", self.z0, minimum=0.0, strict=True))
         object.__setattr__(self, "z_ref", check_finite("reference height z_ref", self.z_ref, minimum=0.0, strict=True))
-        top = check_finite("lattice_speed_top", self.lattice_speed_top, minimum=0.0, strict=True)
-        if top >= 1.0 / math.sqrt(3.0):
-            raise CfdError(f"lattice_speed_top {top} is not below the lattice speed of sound 1/sqrt(3)")
-        object.__setattr__(self, "lattice_speed_top", top)
+        object.__setattr__(self, "lattice_speed_top", check_lattice_speed("lattice_speed_top", self.lattice_speed_top))
         object.__setattr__(self, "viscosity", check_finite("viscosity", self.viscosity, minimum=0.0, strict=True))
 
     @property

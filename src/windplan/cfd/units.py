@@ -46,6 +46,14 @@ def check_finite(name: str, value: float, *, minimum: float | None = None, stric
     return number
 
 
+def check_lattice_speed(name: str, value: float) -> float:
+    """A lattice velocity [cells/step]: finite, > 0 and below the lattice speed of sound 1/sqrt(3)."""
+    u = check_finite(name, value, minimum=0.0, strict=True)
+    if u >= 1.0 / math.sqrt(3.0):
+        raise CfdError(f"{name} {u} is not below the lattice speed of sound 1/sqrt(3)")
+    return u
+
+
 @dataclass(frozen=True)
 class LatticeUnits:
     """Conversion between lattice and SI units for one simulation.
@@ -70,10 +78,7 @@ class LatticeUnits:
     def __post_init__(self) -> None:
         object.__setattr__(self, "dx", check_finite("dx", self.dx, minimum=0.0, strict=True))
         object.__setattr__(self, "u_ref", check_finite("velocity scale u_ref", self.u_ref, minimum=0.0, strict=True))
-        u_lat = check_finite("lattice velocity u_lat", self.u_lat, minimum=0.0, strict=True)
-        if u_lat >= 1.0 / math.sqrt(3.0):
-            raise CfdError(f"lattice velocity {u_lat} is not below the lattice speed of sound 1/sqrt(3)")
-        object.__setattr__(self, "u_lat", u_lat)
+        object.__setattr__(self, "u_lat", check_lattice_speed("lattice velocity", self.u_lat))
         object.__setattr__(self, "nu", check_finite("viscosity nu", self.nu, minimum=0.0, strict=True))
 
     @classmethod
