@@ -31,7 +31,7 @@ from windplan.cfd.errors import CfdError
 from windplan.cfd.inflow import Inflow
 from windplan.cfd.schedule import Schedule
 from windplan.cfd.shards import Sample, list_shards, sample_attrs, sample_ids, write_shard
-from windplan.cfd.solver import Solver
+from windplan.cfd.solver import FlowResult, Solver
 from windplan.geometry.scene import Scene
 
 log = logging.getLogger(__name__)
@@ -131,6 +131,20 @@ def finished_ids(directory: str | Path) -> tuple[set[str], set[str]]:
     return done, rejected
 
 
+def sample_from_result(sample_id: str, geometry_id: str, result: FlowResult, seed: int,
+                       engine_version: str = "") -> Sample:
+    """A stable :class:`FlowResult` as a shard :class:`Sample`, with its metadata (:data:`SAMPLE_ATTRS`)."""
+    scene, diag = result.scene, result.diagnostics
+    attrs = sample_attrs(
+        speed=result.inflow.speed, wind_from_deg=result.inflow.wind_from_deg, dx=scene.dx, grid=list(scene.shape),
+        origin=list(scene.origin), geometry_source=scene.source, geometry_id=geometry_id, engine=diag.engine,
+        engine_version=engine_version, schedule=result.schedule.summary(), seed=int(seed),
+        wall_time_s=round(diag.wall_time_s + diag.setup_time_s, 3), verdict=diag.verdict,
+        mlups=round(diag.mlups, 2), density_drift=diag.density_drift,
+    )
+    return Sample(sample_id, scene.sdf(), scene.occupancy, result.fields, attrs)
+
+
 def _progress(items: Sequence[Any], enabled: bool) -> Iterable[Any]:
     if not enabled:
         return items
@@ -216,14 +230,7 @@ def run_campaign(
                     fh.write(json.dumps({"sample_id": spec.sample_id, "reason": diag.reason,
                                          "spec": asdict(spec), "diagnostics": diag.as_dict()}, default=str) + "\n")
                 continue
-            attrs = sample_attrs(
-                speed=spec.speed, wind_from_deg=spec.wind_from_deg, dx=scene.dx, grid=list(scene.shape),
-                origin=list(scene.origin), geometry_source=scene.source, geometry_id=spec.geometry_id,
-                engine=solver.name, engine_version=engine_version, schedule=schedule.summary(),
-                seed=spec.seed, wall_time_s=round(diag.wall_time_s + diag.setup_time_s, 3), verdict="stable",
-                mlups=round(diag.mlups, 2), density_drift=diag.density_drift,
-            )
-            buffer.append(Sample(spec.sample_id, scene.sdf(), scene.occupancy, result.fields, attrs))
+            buffer.append(sample_from_result(spec.sample_id, spec.geometry_id, result, spec.seed, engine_version))
             summary.accepted += 1
             if len(buffer) >= shard_size:
                 flush()

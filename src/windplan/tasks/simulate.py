@@ -10,11 +10,11 @@ from typing import Any
 
 from omegaconf import DictConfig, OmegaConf
 
-from windplan.cfd.campaign import plan_samples, run_campaign
+from windplan.cfd.campaign import plan_samples, run_campaign, sample_from_result
 from windplan.cfd.errors import CfdError
 from windplan.cfd.inflow import Inflow
 from windplan.cfd.schedule import Schedule, flow_through_steps
-from windplan.cfd.shards import Sample, sample_attrs, write_shard
+from windplan.cfd.shards import write_shard
 from windplan.cfd.solver import Solver, make_solver
 from windplan.geometry import Scene
 from windplan.tasks.scenes import build_scene
@@ -66,13 +66,8 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     if not result.stable:
         raise CfdError(f"the run went unstable ({result.diagnostics.reason}); nothing was written but "
                        f"{out / 'diagnostics.json'}")
-    attrs = sample_attrs(speed=inflow.speed, wind_from_deg=inflow.wind_from_deg, dx=scene.dx,
-                         grid=list(scene.shape), origin=list(scene.origin), geometry_source=scene.source,
-                         geometry_id=scene.name, engine=solver.name, engine_version=engine_version(solver.name),
-                         schedule=schedule.summary(), seed=int(cfg.seed),
-                         wall_time_s=round(result.diagnostics.wall_time_s, 3), verdict="stable")
-    write_shard(out / "flow.h5", [Sample(scene.name, scene.sdf(), scene.occupancy, result.fields, attrs)],
-                flow_dtype=cfg.flow_dtype)
+    sample = sample_from_result(scene.name, scene.name, result, int(cfg.seed), engine_version(solver.name))
+    write_shard(out / "flow.h5", [sample], flow_dtype=cfg.flow_dtype)
     from windplan.cfd.plots import plot_flow_slices
 
     plot_flow_slices(result.fields, scene, out / "flow.png",
