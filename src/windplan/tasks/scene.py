@@ -13,7 +13,7 @@ from omegaconf import DictConfig, OmegaConf
 from windplan.geometry.plots import plot_heightmap, plot_scene_3d
 from windplan.geometry import GeometryError
 from windplan.geometry.rotation import flow_angle_deg
-from windplan.tasks.scenes import build_scene, corridor_of
+from windplan.tasks.scenes import build_scene, corridor_of, osm_load_options
 
 log = logging.getLogger(__name__)
 
@@ -54,9 +54,7 @@ def _list_tiles(spec: dict[str, Any], out: Path, top: int) -> dict[str, Any]:
     from windplan.geometry.osm import load_buildings
     from windplan.geometry.tiles import list_tiles
 
-    buildings, report = load_buildings(spec["file"], storey_height=spec.get("storey_height", 3.0),
-                                       default_height=spec.get("default_height", 9.0),
-                                       keep_roofs=spec.get("keep_roofs", False))
+    buildings, report = load_buildings(spec["file"], **osm_load_options(spec))
     tiles = list_tiles(buildings, spec["footprint"], extent=report.extent)
     rows = [{"centre": [round(c[0], 1), round(c[1], 1)], "plan_area_fraction": round(f, 4), "buildings": n}
             for c, f, n in tiles[:top]]

@@ -19,6 +19,12 @@ def corridor_of(spec: Mapping[str, Any]) -> Box | None:
     return None if box is None else Box(tuple(box["lo"]), tuple(box["hi"]))
 
 
+def osm_load_options(spec: Mapping[str, Any]) -> dict[str, Any]:
+    """The :func:`~windplan.geometry.osm.load_buildings` options of an OSM scenario or campaign spec."""
+    return {"storey_height": spec.get("storey_height", 3.0), "default_height": spec.get("default_height", 9.0),
+            "keep_roofs": spec.get("keep_roofs", False)}
+
+
 def build_scene(spec: Mapping[str, Any], wind_from_deg: float | None = None) -> Scene:
     """Build the scene a scenario config describes (``kind``: windtunnel, osm or mesh).
 
@@ -33,9 +39,7 @@ def build_scene(spec: Mapping[str, Any], wind_from_deg: float | None = None) -> 
         return load_tile(spec["file"], centre=spec.get("centre"), centre_lonlat=spec.get("centre_lonlat"),
                          footprint=spec["footprint"], dx=spec["dx"], shape=spec["shape"],
                          wind_from_deg=270.0 if wind_from_deg is None else wind_from_deg, name=spec.get("name"),
-                         storey_height=spec.get("storey_height", 3.0),
-                         default_height=spec.get("default_height", 9.0),
-                         keep_roofs=spec.get("keep_roofs", False))
+                         **osm_load_options(spec))
     if kind == "windtunnel":
         from windplan.geometry.windtunnel import named_scene
 

@@ -17,7 +17,7 @@ from windplan.cfd.schedule import Schedule, flow_through_steps
 from windplan.cfd.shards import write_shard
 from windplan.cfd.solver import Solver, make_solver
 from windplan.geometry import Scene
-from windplan.tasks.scenes import build_scene
+from windplan.tasks.scenes import build_scene, osm_load_options
 
 log = logging.getLogger(__name__)
 
@@ -98,8 +98,7 @@ def campaign_geometries(campaign: Mapping[str, Any]) -> tuple[dict[str, Callable
         from windplan.geometry.tiles import cut_tile, list_tiles
 
         for file in osm["files"]:
-            buildings, report = load_buildings(file, storey_height=osm.get("storey_height", 3.0),
-                                               default_height=osm.get("default_height", 9.0))
+            buildings, report = load_buildings(file, **osm_load_options(osm))
             tiles = list_tiles(buildings, osm["footprint"], extent=report.extent)[: osm["tiles_per_file"]]
             for (x, y), _, _ in tiles:
                 gid = f"{Path(file).name.split('.')[0]}@{x:.0f},{y:.0f}"
