@@ -191,7 +191,7 @@ def test_bidirectional_with_one_half_starting_late(late, monkeypatch, make_field
     real = _kernels.dial_sweep
 
     def delayed(*args):
-        if args[4] < 0 and args[-1] == late:  # bidirectional mode, the half to hold back
+        if args[5] < 0 and args[-1] == late:  # bidirectional mode, the half to hold back
             _time.sleep(0.05)
         return real(*args)
 
@@ -212,8 +212,8 @@ def test_bidirectional_falls_back_when_uncertified(monkeypatch, make_field):
 
     def low_floors(*args):
         out = real(*args)
-        modes.append(args[4] < 0)
-        return (0.0, out[1]) if args[4] < 0 else out
+        modes.append(args[5] < 0)
+        return (0.0, out[1]) if args[5] < 0 else out
 
     monkeypatch.setattr(_kernels, "dial_sweep", low_floors)
     cost = make_field((12, 10, 6), 32)

@@ -5,6 +5,12 @@ carries a one-cell border of ``+inf`` on every side, so that a neighbour offset 
 the array and no bounds test is needed in the inner loop. The cost of the step ``u -> v`` in
 direction ``d`` is ``lengths[d] * (half_cost[u] + half_cost[v])``, i.e. step length times the
 mean of the two cell costs (scikit-image's ``MCP_Geometric``). ``+inf`` cells are never entered.
+
+An optional *variation* field adds a per-edge term: ``var`` is ``(n, m)``, one ``m``-vector per
+flat cell (``m = 0``: no term), and the step ``u -> v`` costs ``|var[v] - var[u]|`` (Euclidean
+norm) more, so a path pays the total variation of the field along it. The term is >= 0 and
+symmetric, so the searches' bounds hold with it (see :mod:`windplan.planning.search`).
+
 The cost is symmetric, so a search from the goal over the same arrays is the backward search.
 
 ``parent`` stores the direction index (0..25) of the step that reached a cell: one byte a cell
@@ -75,6 +81,16 @@ def pad_half(sub: np.ndarray, out: np.ndarray):
     return lo, hi
 
 
+@njit(cache=True, nogil=True, inline="always")
+def edge_variation(var: np.ndarray, u: int, v: int) -> float:
+    """``|var[v] - var[u]|``, the per-edge term of the step ``u -> v`` (0 when ``var`` has no columns)."""
+    total = 0.0
+    for c in range(var.shape[1]):
+        diff = var[v, c] - var[u, c]
+        total += diff * diff
+    return np.sqrt(total)
+
+
 @njit(cache=True, nogil=True)
 def fill(a: np.ndarray, value: float) -> None:
     """``a[:] = value`` without the GIL (so the two halves initialise their arrays in parallel)."""
@@ -127,6 +143,7 @@ def _oheap_pop(keys: np.ndarray, nodes: np.ndarray, size: int):
 @njit(cache=True, nogil=True)
 def _drain(
     half_cost: np.ndarray,
+    var: np.ndarray,
     offsets: np.ndarray,
     lengths: np.ndarray,
     dist: np.ndarray,
@@ -162,6 +179,7 @@ def _drain(
     mu = scal[3]
     longest = np.int64(scal[4])
     n_dir = offsets.size
+    n_var = var.shape[1] > 0
     code = _BUCKET_DONE
     while k < cnt[slot]:
         # room for every push this cell can make, checked before it is settled
@@ -189,6 +207,8 @@ def _drain(
             v = u + offsets[d]
             # an impassable v gives nd = inf, which is never < dist[v]: no branch needed
             nd = du + lengths[d] * (hu + half_cost[v])
+            if n_var:
+                nd += edge_variation(var, u, v)
             dv = dist[v]
             if nd < dv:  # never true for a settled v: its distance is below (cur + 1) delta < nd
                 dist[v] = nd
@@ -215,6 +235,7 @@ def _drain(
 @njit(cache=True, nogil=True)
 def dial_sweep(
     half_cost: np.ndarray,
+    var: np.ndarray,
     offsets: np.ndarray,
     lengths: np.ndarray,
     root: int,
@@ -249,6 +270,7 @@ def dial_sweep(
       returns ``(tau at the stop or inf when its queue ran empty, settled)``. The stop rule
       only decides when to stop; exactness is certified afterwards by :func:`meet_scan`.
 
+    ``var`` is the ``(n, m)`` variation field of the per-edge term (``m = 0``: none).
     ``dist`` must be ``inf`` except ``dist[root] = 0``; ``done`` zero; ``parent`` is written
     for every cell reached.
     """
@@ -302,7 +324,8 @@ def dial_sweep(
         scal[4] = cnt.max()
         k = 0
         while True:
-            code, k = _drain(half_cost, offsets, lengths, dist, done, parent, bk, cnt, okeys, onodes, scal, cur, k, inv, target, other)
+            code, k = _drain(half_cost, var, offsets, lengths, dist, done, parent, bk, cnt, okeys, onodes, scal, cur, k, inv,
+                             target, other)
             if code == _BUCKET_DONE:
                 break
             if code == _TARGET:
@@ -329,6 +352,7 @@ def dial_sweep(
 @njit(cache=True, nogil=True)
 def meet_scan(
     half_cost: np.ndarray,
+    var: np.ndarray,
     offsets: np.ndarray,
     lengths: np.ndarray,
     dist_f: np.ndarray,
@@ -342,7 +366,8 @@ def meet_scan(
 
     Candidates: a cell settled by both (``dist_f + dist_b``) and an edge ``x -> y`` with ``x``
     settled forward, ``y`` settled backward and ``dist_f[x] >= tau_f - w_max``
-    (``dist_f + w + dist_b``); ``w_max`` bounds every edge cost.
+    (``dist_f + w + dist_b``, ``w`` with the per-edge term of ``var``); ``w_max`` bounds every
+    edge cost.
 
     Returns ``(cost or inf, x, d)``: the path goes through ``x`` and then ``x + offsets[d]``
     (``d = -1``: through ``x`` only).
@@ -365,7 +390,7 @@ def meet_scan(
             for d in range(n_dir):
                 y = x + offsets[d]
                 if done_b[y]:
-                    c = dx + lengths[d] * (hx + half_cost[y]) + dist_b[y]
+                    c = dx + lengths[d] * (hx + half_cost[y]) + edge_variation(var, x, y) + dist_b[y]
                     if c < best:
                         best = c
                         bx = x
@@ -376,6 +401,7 @@ def meet_scan(
 @njit(cache=True, nogil=True)
 def astar_search(
     half_cost: np.ndarray,
+    var: np.ndarray,
     offsets: np.ndarray,
     steps: np.ndarray,
     lengths: np.ndarray,
@@ -387,7 +413,8 @@ def astar_search(
     """Exact A* with an indexed binary heap (decrease-key) and the octile heuristic.
 
     ``h(v) = h_scale * octile(v, goal)``, with ``octile`` the obstacle-free 26-connected path
-    length in cells and ``h_scale = dx * min cost``. ``steps`` are the ``(26, 3)`` index steps
+    length in cells and ``h_scale = dx * min cost`` (the per-edge term of ``var`` is >= 0, so ``h``
+    stays a lower bound and consistent). ``steps`` are the ``(26, 3)`` index steps
     matching ``offsets``; ``shape`` is the padded grid shape, used to recover ``(i, j, k)``
     from a flat index once per settled cell (integer division is slow in the inner loop).
 
@@ -411,6 +438,7 @@ def astar_search(
     size = 0
     settled = 0
     n_dir = offsets.size
+    n_var = var.shape[1] > 0
 
     g[start] = 0.0
     hkeys[0] = 0.0
@@ -458,6 +486,8 @@ def astar_search(
             if hv == np.inf:
                 continue
             nd = gu + lengths[d] * (hu + hv)
+            if n_var:
+                nd += edge_variation(var, u, v)
             if nd < g[v]:
                 g[v] = nd
                 parent[v] = d

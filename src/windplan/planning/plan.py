@@ -203,6 +203,7 @@ def plan_flight(
     poly4d_error_m: float | None = 0.02,
     weights: dict[str, float] | None = None,
     source: dict[str, Any] | None = None,
+    variation: np.ndarray | None = None,
 ) -> Plan:
     """Search, shortcut, fit a trajectory and Crazyflie pieces: the whole planning stage.
 
@@ -230,6 +231,10 @@ def plan_flight(
         Tolerance [m] of the Crazyflie pieces; None skips fitting them.
     weights, source
         Provenance stored in the plan.
+    variation
+        Optional per-edge term ``(m, nx, ny, nz)`` of the cost: a step ``u -> v`` costs
+        ``|V(v) - V(u)|`` more (:func:`~windplan.planning.search.find_path`). The search,
+        the shortcutting and the recorded costs all use it.
 
     Returns
     -------
@@ -242,15 +247,15 @@ def plan_flight(
     for name, p in (("start", p0), ("goal", p1)):
         if p.shape == (3,) and np.all(np.isfinite(p)) and not checker.safe(p[None])[0]:
             raise PlanningError(f"{name} {tuple(p)} is inside a building or within {clearance_m} m of one or the floor")
-    res: PathResult = find_path(search_cost, p0, p1, dx=dx, origin=origin, corridor=corridor)
+    res: PathResult = find_path(search_cost, p0, p1, dx=dx, origin=origin, corridor=corridor, variation=variation)
     dense = np.vstack([p0, res.points[1:-1], p1]) if len(res.points) > 1 else np.vstack([p0, p1])
-    waypoints = shortcut(dense, checker, cost, rel_tol=shortcut_tol)
+    waypoints = shortcut(dense, checker, cost, rel_tol=shortcut_tol, variation=variation)
     traj = fit_trajectory(waypoints, v_max=v_max, a_max=a_max, checker=checker)
-    kw = dict(dx=dx, origin=origin)
-    t, pos = traj.sample(max(traj.duration / 4000, dx / (8 * v_max)))
+    kw = {"dx": dx, "origin": origin, "variation": variation}
+    _, pos = traj.sample(max(traj.duration / 4000, dx / (8 * v_max)))
     costs = {
         "grid_path": res.cost,
-        "grid_path_on_cost": path_cost(cost, res.cells, dx=dx),
+        "grid_path_on_cost": path_cost(cost, res.cells, dx=dx, variation=variation),
         "waypoints": polyline_cost(cost, waypoints, **kw),
         "trajectory": polyline_cost(cost, pos, **kw),
         "search_seconds": res.seconds,

@@ -6,6 +6,14 @@ cells, each step goes to one of the 26 neighbours, and a step from ``u`` to ``v`
 ``sqrt 3 dx``). The path cost is the sum over steps; its unit is [m] times the cost unit.
 Cells with cost ``+inf`` are impassable (buildings); every other cost must be finite and > 0.
 
+Per-edge term (optional). A *variation* field ``V`` of ``m``-vectors per cell adds
+``|V(v) - V(u)|`` (Euclidean norm) to the step ``u -> v``, so a path pays the total variation of
+``V`` along it as well: the vehicle-aware challenge's cost of the mean-wind changes a flight meets
+(:mod:`windplan.challenge.vehicle`). The term is >= 0 and symmetric in ``u, v``; it enters the
+arguments below only through these two facts and through the edge bound ``w_max``, which grows
+by the largest possible term ``|range of V|`` (the norm of the per-component ranges of ``V`` over
+the passable cells: no two of them differ by more).
+
 Exactness
 ---------
 Three exact searches are compiled with numba (:mod:`windplan.planning._kernels`). All search
@@ -16,8 +24,8 @@ symmetric, so ``d_g`` is also the distance from ``g``), and ``L = d_s(g)``.
 
 *Bucket Dijkstra* (``method="bucket"``, Dial's algorithm with narrow buckets). Let
 ``w_min = dx * c_min`` where ``c_min`` is the smallest finite cost the search may use: every
-edge costs at least ``w_min`` (the shortest step is ``dx`` and the mean of two costs is at
-least ``c_min``). Tentative distances go into buckets of width ``delta = w_min (1 - 1e-6) <
+edge costs at least ``w_min`` (the shortest step is ``dx``, the mean of two costs is at
+least ``c_min`` and the per-edge term is >= 0). Tentative distances go into buckets of width ``delta = w_min (1 - 1e-6) <
 w_min``, bucket ``b(d) = floor(d / delta)``; the search drains the lowest non-empty bucket in
 any order. A decrease-key appends the cell to its new bucket and leaves the old entry, which
 is skipped when met because the cell is settled by then (its new bucket is lower).
@@ -85,7 +93,7 @@ average about 5): ``bidir`` 0.46 s wall and settled 60 % of the cells, the one-w
 ``h(v) = dx * c_min * octile(v, goal)``, where ``octile`` is the obstacle-free 26-connected
 path length in cells (``sqrt3 d3 + sqrt2 (d2 - d3) + (d1 - d2)`` for the sorted offsets
 ``d1 >= d2 >= d3``). ``h`` is consistent: one step ``u -> v`` costs at least
-``c_min |step| = c_min dx octile(u, v)`` and ``octile`` obeys the triangle inequality (it is a
+``c_min |step| = c_min dx octile(u, v)`` (the per-edge term only adds) and ``octile`` obeys the triangle inequality (it is a
 shortest-path metric), so ``h(u) <= w(u, v) + h(v)``, and ``h(goal) = 0``. With a consistent
 heuristic A* settles each cell once with its true distance, so the goal's is optimal.
 On the benchmark field (costs 1-4, ``c_min = 1``) it saved about 1 % of the settlements and
@@ -95,7 +103,8 @@ Rounding: the arguments are in exact arithmetic; the margins above keep the buck
 inequalities true under float64 rounding, and distances differ from scikit-image's only by
 summation order (about 1e-15 relative).
 
-All three are checked against ``MCP_Geometric`` to 1e-9 relative in ``tests/planning``.
+All three are checked against ``MCP_Geometric`` to 1e-9 relative in ``tests/planning``, and with
+a variation field against SciPy's ``csgraph.dijkstra`` on the explicitly built 26-connected graph.
 """
 
 from __future__ import annotations
@@ -220,6 +229,28 @@ def check_cost(cost: np.ndarray, name: str = "cost") -> np.ndarray:
     return c
 
 
+def check_variation(variation: np.ndarray | None, cost: np.ndarray, name: str = "variation") -> np.ndarray | None:
+    """``variation`` as float64 ``(m, nx, ny, nz)`` on the grid of ``cost``, finite on its passable cells.
+
+    None stays None (no per-edge term). Raises :class:`PlanningError` on another grid, no
+    component, or NaN / inf where ``cost`` is finite.
+    """
+    if variation is None:
+        return None
+    v = np.asarray(variation)
+    if v.ndim != 4 or v.shape[1:] != np.shape(cost) or v.shape[0] < 1:
+        raise PlanningError(f"{name} must be (m, nx, ny, nz) with m >= 1 on the cost's grid {np.shape(cost)}, "
+                            f"got shape {v.shape}")
+    if not np.issubdtype(v.dtype, np.number) or np.iscomplexobj(v):
+        raise PlanningError(f"{name} must be a real-valued array, got dtype {v.dtype}")
+    v = np.asarray(v, dtype=np.float64)
+    bad = ~np.isfinite(v).all(axis=0) & np.isfinite(cost)
+    if bad.any():
+        raise PlanningError(f"{name} is NaN or infinite in {int(bad.sum())} passable cells "
+                            f"(first at {tuple(int(i) for i in np.argwhere(bad)[0])})")
+    return v
+
+
 def point_to_index(point: np.ndarray, origin: np.ndarray, dx: float, shape: tuple[int, ...]) -> np.ndarray:
     """Index ``(i, j, k)`` of the cell containing ``point`` [m] (upper faces belong to the last cell)."""
     idx = np.floor((point - origin) / dx).astype(np.int64)
@@ -247,6 +278,7 @@ def find_path(
     origin: tuple[float, float, float] = (0.0, 0.0, 0.0),
     corridor: Box | None = None,
     method: Method = "auto",
+    variation: np.ndarray | None = None,
 ) -> PathResult:
     """Minimum-cost 26-connected path between two points, inside an optional box corridor.
 
@@ -270,6 +302,9 @@ def find_path(
         fastest measured here), ``"bucket"`` (one-way bucket Dijkstra), ``"astar"`` (A* with
         an indexed heap) or ``"auto"``: ``"bidir"``, or ``"astar"`` where the cost range would
         make the buckets too many to scan (``MAX_BUCKET_SCANS``). All are exact.
+    variation
+        Optional per-edge term ``(m, nx, ny, nz)``: a step ``u -> v`` costs ``|V(v) - V(u)|`` more
+        (see the module docstring), in the cost's unit times metres; finite on passable cells.
 
     Returns
     -------
@@ -280,12 +315,14 @@ def find_path(
     ------
     PlanningError
         On NaN or non-positive costs, a start or goal outside the domain or the corridor or in
-        an impassable cell, or a goal that cannot be reached inside the corridor.
+        an impassable cell, a goal that cannot be reached inside the corridor, or a variation
+        field of another grid or not finite on passable cells.
     """
     dx = float(dx)
     if not math.isfinite(dx) or dx <= 0:
         raise PlanningError(f"dx must be a positive number of metres, got {dx!r}")
     c = check_cost(cost)
+    var = check_variation(variation, c)
     org = _as_point("origin", origin)
     shape = c.shape
     impassable = ~np.isfinite(c)
@@ -318,6 +355,18 @@ def find_path(
         c_min, c_max = (2.0 * float(v) for v in _kernels.finite_range(inner))  # over the kept cells
     pshape = np.asarray(half3.shape, np.int64)
     half = half3.ravel()
+    # the variation of the cropped box, one row per padded cell (the +inf border's rows are never used)
+    var_flat = np.zeros((half.size, 0 if var is None else var.shape[0]))
+    var_bound = 0.0
+    if var is not None:
+        var_sub = var[:, lo[0] : hi[0] + 1, lo[1] : hi[1] + 1, lo[2] : hi[2] + 1]
+        padded = np.zeros((var.shape[0], *half3.shape))
+        padded[:, 1:-1, 1:-1, 1:-1] = np.where(np.isfinite(var_sub), var_sub, 0.0)  # impassable cells: any value
+        var_flat = np.ascontiguousarray(padded.reshape(var.shape[0], -1).T)
+        passable = np.isfinite(inner)
+        if passable.any():
+            ranges = [float(np.ptp(comp[passable])) for comp in var_sub]
+            var_bound = math.sqrt(sum(r * r for r in ranges))
     strides = np.array([pshape[1] * pshape[2], pshape[2], 1], np.int64)
     offsets = STEPS @ strides
     lengths = dx * _STEP_NORMS
@@ -325,13 +374,13 @@ def find_path(
     g_flat = int((g_idx - lo + 1) @ strides)
 
     delta = dx * c_min * (1.0 - 1e-6)
-    w_max = math.sqrt(3.0) * dx * c_max * (1.0 + 1e-9)
+    w_max = (math.sqrt(3.0) * dx * c_max + var_bound) * (1.0 + 1e-9)
     if method in ("auto", "bidir", "bucket"):
         # buckets scanned ~ goal distance / delta; estimate the distance with a typical cost,
         # the median of every 64th cell (robust to a few huge costs, and cheap)
         sample = inner[::4, ::4, ::4][np.isfinite(inner[::4, ::4, ::4])]
         typical = 2.0 * float(np.median(sample)) if sample.size else c_max
-        estimate = np.linalg.norm(p_goal - p_start) * typical * 1.5 + w_max
+        estimate = np.linalg.norm(p_goal - p_start) * typical * 1.5 + w_max + var_bound
         if estimate / delta > MAX_BUCKET_SCANS:
             if method != "auto":
                 raise PlanningError(
@@ -349,11 +398,12 @@ def find_path(
     if s_flat == g_flat:
         total, flat, settled = 0.0, [s_flat], 1
     elif method == "bidir":
-        total, flat, settled = _bidirectional(half, offsets, lengths, s_flat, g_flat, delta, n_slots, w_max)
+        total, flat, settled = _bidirectional(half, var_flat, offsets, lengths, s_flat, g_flat, delta, n_slots, w_max)
     elif method == "bucket":
-        total, flat, settled = _one_way(half, offsets, lengths, s_flat, g_flat, delta, n_slots)
+        total, flat, settled = _one_way(half, var_flat, offsets, lengths, s_flat, g_flat, delta, n_slots)
     else:
-        total, parent, settled = _kernels.astar_search(half, offsets, STEPS, lengths, s_flat, g_flat, pshape, dx * c_min)
+        total, parent, settled = _kernels.astar_search(half, var_flat, offsets, STEPS, lengths, s_flat, g_flat, pshape,
+                                                       dx * c_min)
         flat = _trace(parent, offsets, g_flat, s_flat)[::-1] if np.isfinite(total) else []
     seconds = time.perf_counter() - t0
     if not np.isfinite(total):
@@ -379,7 +429,8 @@ def _trace(parent: np.ndarray, offsets: np.ndarray, node: int, root: int) -> lis
 
 
 def _one_way(
-    half: np.ndarray, offsets: np.ndarray, lengths: np.ndarray, s: int, g: int, delta: float, n_slots: int
+    half: np.ndarray, var: np.ndarray, offsets: np.ndarray, lengths: np.ndarray, s: int, g: int, delta: float,
+    n_slots: int,
 ) -> tuple[float, list[int], int]:
     """One-way bucket search from ``s`` until ``g`` is settled.
 
@@ -390,13 +441,15 @@ def _one_way(
     parent = np.empty(half.size, np.int8)  # read only along the goal's chain, all written
     done = np.zeros(half.size, np.uint8)
     # ``dist`` stands in for the other half's distances and ``shared``: unused in this mode
-    total, settled = _kernels.dial_sweep(half, offsets, lengths, s, g, delta, n_slots, dist, done, parent, dist, np.zeros(4), 0)
+    total, settled = _kernels.dial_sweep(half, var, offsets, lengths, s, g, delta, n_slots, dist, done, parent, dist,
+                                         np.zeros(4), 0)
     flat = _trace(parent, offsets, g, s)[::-1] if np.isfinite(total) else []
     return float(total), flat, int(settled)
 
 
 def _bidirectional(
     half: np.ndarray,
+    var: np.ndarray,
     offsets: np.ndarray,
     lengths: np.ndarray,
     s: int,
@@ -431,12 +484,13 @@ def _bidirectional(
         _kernels.fill(dist, np.inf)
         dist[root] = 0.0
         ready.wait()
-        return _kernels.dial_sweep(half, offsets, lengths, root, -1, delta, n_slots, dist, done, parent, other, shared, me)
+        return _kernels.dial_sweep(half, var, offsets, lengths, root, -1, delta, n_slots, dist, done, parent, other,
+                                   shared, me)
 
     def backward() -> None:
         try:
             back.append(half_search(g, 1, dist_b, done_b, parent_b, dist_f))
-        except Exception as exc:  # handed to the caller below
+        except Exception as exc:  # noqa: BLE001 -- handed to the caller below
             ready.abort()
             back.append(exc)
 
@@ -454,12 +508,12 @@ def _bidirectional(
     if isinstance(back[0], Exception):
         raise back[0]
     tau_b, settled_b = back[0]
-    total, x, d = _kernels.meet_scan(half, offsets, lengths, dist_f, done_f, dist_b, done_b, tau_f, w_max)
+    total, x, d = _kernels.meet_scan(half, var, offsets, lengths, dist_f, done_f, dist_b, done_b, tau_f, w_max)
     settled = int(settled_f + settled_b)
     # The certificate of the module docstring. It cannot fail (the stop rule implies it), but
     # the answer is only proven optimal with it, so a failure falls back to the one-way search.
     if not (tau_f == np.inf or tau_b == np.inf or tau_f + tau_b > total):
-        total, flat, more = _one_way(half, offsets, lengths, s, g, delta, n_slots)
+        total, flat, more = _one_way(half, var, offsets, lengths, s, g, delta, n_slots)
         return total, flat, settled + more
     if not np.isfinite(total):
         return np.inf, [], settled
@@ -471,7 +525,7 @@ def _bidirectional(
     return float(total), flat, settled
 
 
-def path_cost(cost: np.ndarray, cells: np.ndarray, *, dx: float) -> float:
+def path_cost(cost: np.ndarray, cells: np.ndarray, *, dx: float, variation: np.ndarray | None = None) -> float:
     """Cost of a 26-connected cell path on any cost field (the planner's cost model).
 
     Used for *path regret*: a surrogate plan's ``cells`` evaluated on the CFD challenge.
@@ -484,10 +538,12 @@ def path_cost(cost: np.ndarray, cells: np.ndarray, *, dx: float) -> float:
         Integer ``(n, 3)`` indices, consecutive cells 26-neighbours (or equal: a zero step).
     dx
         Grid spacing [m].
+    variation
+        Optional per-edge term ``(m, nx, ny, nz)`` (see :func:`find_path`).
 
     Returns
     -------
-    ``sum |step| * (c_u + c_v) / 2`` [m x cost unit]; 0 for a single cell.
+    ``sum |step| * (c_u + c_v) / 2 (+ |V(v) - V(u)|)`` [m x cost unit]; 0 for a single cell.
     """
     c = np.asarray(cost, dtype=np.float64)
     idx = np.asarray(cells)
@@ -503,7 +559,17 @@ def path_cost(cost: np.ndarray, cells: np.ndarray, *, dx: float) -> float:
     if np.isnan(values).any():
         raise PlanningError("the cost field is NaN on the path")
     lengths = dx * np.sqrt((steps**2).sum(axis=1))
-    return float(np.sum(lengths * 0.5 * (values[:-1] + values[1:])))
+    total = float(np.sum(lengths * 0.5 * (values[:-1] + values[1:])))
+    var = check_variation(variation, c)
+    if var is not None:
+        total += variation_along(var, idx)
+    return total
+
+
+def variation_along(variation: np.ndarray, cells: np.ndarray) -> float:
+    """Total variation ``sum |V(c_{i+1}) - V(c_i)|`` of a ``(m, nx, ny, nz)`` field along the ``(n, 3)`` cells."""
+    vals = np.asarray(variation, dtype=np.float64)[:, cells[:, 0], cells[:, 1], cells[:, 2]]  # (m, n)
+    return float(np.sqrt((np.diff(vals, axis=1) ** 2).sum(axis=0)).sum())
 
 
 def polyline_cost(
@@ -513,12 +579,15 @@ def polyline_cost(
     dx: float,
     origin: tuple[float, float, float] = (0.0, 0.0, 0.0),
     max_step: float | None = None,
+    variation: np.ndarray | None = None,
 ) -> float:
     """Line integral of a cell cost along a polyline (a trajectory or flown positions).
 
     The polyline is sampled every ``max_step`` [m] at most (default ``dx / 4``); each sample
     takes the cost of the cell containing it, and the integral is the trapezoidal rule over
     arc length. Agrees with :func:`path_cost` in the limit of fine sampling on a constant field.
+    With a ``variation`` field the total variation of its values at the samples' cells is
+    added, the per-edge term of :func:`find_path` along the curve.
 
     Parameters
     ----------
@@ -530,6 +599,8 @@ def polyline_cost(
         Grid spacing [m] and lower corner [m].
     max_step
         Largest sampling step [m].
+    variation
+        Optional per-edge term ``(m, nx, ny, nz)``.
 
     Returns
     -------
@@ -539,18 +610,23 @@ def polyline_cost(
     p = np.asarray(points, dtype=float)
     if p.ndim != 2 or p.shape[1] != 3 or len(p) < 2:
         return 0.0
+    var = check_variation(variation, c)
     h = dx / 4 if max_step is None else float(max_step)
     seg = np.diff(p, axis=0)
     seg_len = np.linalg.norm(seg, axis=1)
     total = 0.0
     org = np.asarray(origin, dtype=float)
+    visited = []
     for a, d, length in zip(p[:-1], seg, seg_len):
         if length == 0:
             continue
-        n = max(1, int(math.ceil(length / h)))
+        n = max(1, math.ceil(length / h))
         s = np.linspace(0.0, 1.0, n + 1)[:, None]
         q = a + s * d
         idx = point_to_index(q, org, dx, c.shape)
         v = c[idx[:, 0], idx[:, 1], idx[:, 2]]
         total += float(np.trapezoid(v, dx=length / n))
+        visited.append(idx)
+    if var is not None and visited:
+        total += variation_along(var, np.concatenate(visited))
     return total

@@ -15,6 +15,7 @@ def shortcut(
     cost: np.ndarray | None = None,
     *,
     rel_tol: float = 0.05,
+    variation: np.ndarray | None = None,
 ) -> np.ndarray:
     """Reduce a dense path to waypoints joined by straight, safe segments.
 
@@ -36,6 +37,9 @@ def shortcut(
         Optional cost field ``(nx, ny, nz)`` on the checker's grid.
     rel_tol
         Largest allowed relative cost increase per replaced sub-path (>= 0).
+    variation
+        Optional per-edge term ``(m, nx, ny, nz)`` of the cost (see
+        :func:`~windplan.planning.search.find_path`), counted in both costs compared.
 
     Returns
     -------
@@ -48,7 +52,7 @@ def shortcut(
         raise PlanningError(f"rel_tol must be >= 0, got {rel_tol!r}")
     if len(p) <= 2:
         return p.copy()
-    kw = dict(dx=checker.dx, origin=tuple(checker.origin))
+    kw = {"dx": checker.dx, "origin": tuple(checker.origin), "variation": variation}
     if cost is not None:
         step_cost = np.array([polyline_cost(cost, p[i : i + 2], **kw) for i in range(len(p) - 1)])
         cum = np.concatenate([[0.0], np.cumsum(step_cost)])
