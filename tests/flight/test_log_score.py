@@ -6,9 +6,20 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from windplan.flight import FlightError, FlightLog, Geofence, NullBackend, load_flight_log
+from windplan.flight import CflibBackend, FlightError, FlightLog, Geofence, NullBackend, load_flight_log
 from windplan.flight.score import cumulative, score_flight, summarise
 from windplan.geometry import Box
+from windplan.planning import evaluate_poly4d
+
+
+def shifted_piece(plan, index: int, dx_m: float):
+    """The plan with one Poly4D piece moved ``dx_m`` along x (its spline unchanged)."""
+    pieces = list(plan.poly4d)
+    p = pieces[index]
+    x = p.x.copy()
+    x[0] += np.float32(dx_m)
+    pieces[index] = replace(p, x=x)
+    return replace(plan, poly4d=pieces)
 
 
 def test_null_backend_tracks_perfectly_with_the_attitude_flatness_implies(scenario1_plan):
@@ -73,6 +84,40 @@ def test_a_plan_leaving_the_geofence_is_refused_before_flying(scenario1_plan):
     narrow = replace(scenario1_plan, corridor=Box((0.5, 0.5, 0.3), (3.5, 1.8, 2.6)))  # the path bends to y = 2.33
     with pytest.raises(FlightError, match=r"leaves the geofence .* by 0\.2\d\d m .*refusing to fly"):
         NullBackend(geofence_margin_m=0.3).fly(narrow, trial=0, seed=0)
+
+
+def test_the_null_backend_flies_the_pieces_when_the_plan_has_them(scenario1_plan):
+    log = NullBackend().fly(scenario1_plan)
+    assert log.t[-1] == pytest.approx(sum(p.duration for p in scenario1_plan.poly4d))
+    assert np.array_equal(log.target, evaluate_poly4d(scenario1_plan.poly4d, log.t))
+    gap = np.linalg.norm(log.target - scenario1_plan.trajectory.position(log.t), axis=1)
+    assert 0 < gap.max() < 0.02  # the pieces, not the spline (within the plan's 2 cm tolerance)
+    spline = NullBackend().fly(replace(scenario1_plan, poly4d=[]))
+    assert np.array_equal(spline.target, scenario1_plan.trajectory.position(spline.t))
+
+
+@pytest.mark.parametrize("backend", ["null", "sim", "cflib"])
+def test_every_backend_refuses_pieces_that_leave_the_geofence(backend, scenario1_plan, scenario1_flow, monkeypatch):
+    """Pieces moved 17.7 m away, the spline inside the fence: the same check refuses them in every backend."""
+    bad = shifted_piece(scenario1_plan, len(scenario1_plan.poly4d) // 2, 17.7)
+    Geofence.for_plan(bad, 0.3).check_plan(replace(bad, poly4d=[]))  # the spline alone passes
+    if backend == "null":
+        fly = NullBackend(geofence_margin_m=0.3).fly
+    elif backend == "sim":
+        pytest.importorskip("rotorpy")
+        from windplan.flight.sim import SimBackend
+
+        sim = SimBackend(scenario1_flow.fields, scenario1_flow.occupancy, scenario1_flow.dx, scenario1_flow.origin)
+
+        def no_vehicle(*args, **kwargs):
+            raise AssertionError("a vehicle was built for a refused plan")
+
+        monkeypatch.setattr(SimBackend, "_vehicle", no_vehicle)
+        fly = sim.fly
+    else:
+        fly = CflibBackend("radio://0/80/2M/E7E7E7E7E7", dry_run=True).fly
+    with pytest.raises(FlightError, match=r"Poly4D pieces \(what the vehicle flies\) leave the geofence .* by 1[67]\.\d{3} m"):
+        fly(bad, trial=0, seed=0)
 
 
 def test_scores_of_a_perfect_flight_and_of_a_displaced_one(scenario1_plan, scenario1_flow):

@@ -57,6 +57,21 @@ def test_still_air_tracks_the_plan(still_log, short_plan):
     assert m["wind"]["kind"] == "cfd" and m["wind"]["turbulence"] is True
 
 
+def test_the_sim_flies_the_pieces_not_the_spline(scenario1_flow, short_plan):
+    """Pieces lifted 5 cm (the spline unchanged): the simulated vehicle follows them, as a Crazyflie would."""
+    assert short_plan.poly4d
+    pieces = [dataclasses.replace(p, z=p.z + np.float32(np.eye(8)[0] * 0.05)) for p in short_plan.poly4d]
+    lifted = dataclasses.replace(short_plan, poly4d=pieces)
+    sim = _backend(scenario1_flow, still=True, settle_s=0.5)
+    base, up = sim.fly(short_plan, seed=0), sim.fly(lifted, seed=0)
+    assert base.meta["reference"] == "poly4d" and up.t[-1] == pytest.approx(sum(p.duration for p in pieces))
+    assert np.allclose(up.target - base.target, [0.0, 0.0, 0.05], atol=1e-6)
+    assert np.mean(up.position[:, 2] - base.position[:, 2]) == pytest.approx(0.05, abs=0.005)
+    spline = sim.fly(dataclasses.replace(short_plan, poly4d=[]), seed=0)
+    assert spline.meta["reference"] == "spline"
+    assert np.allclose(spline.target, short_plan.trajectory.position(spline.t))
+
+
 def test_the_integral_removes_the_steady_drag_offset(wind_logs):
     on, off = wind_logs
     d_on, d_off = _displacement(on), _displacement(off)

@@ -79,7 +79,9 @@ def body_rates(attitude: Rotation, t: np.ndarray) -> np.ndarray:
 
 
 class NullBackend:
-    """Perfect tracking: the vehicle is exactly on the target, with the attitude flatness implies.
+    """Perfect tracking: the vehicle is exactly on the target (the plan's
+    :attr:`~windplan.planning.Plan.reference`: its Poly4D pieces when it has them), with the
+    attitude flatness implies.
 
     The reference for scoring (zero displacement) and the backend of the tests.
     """
@@ -92,7 +94,7 @@ class NullBackend:
 
     def fly(self, plan: Plan, *, trial: int = 0, seed: int = 0) -> FlightLog:
         Geofence.for_plan(plan, self.geofence_margin_m).check_plan(plan)
-        traj = plan.trajectory
+        traj = plan.reference
         t = log_clock(traj.duration, self.log_rate_hz)
         pos, vel, acc = traj.position(t), traj.velocity(t), traj.derivative(t, 2)
         att = flat_attitude(acc)

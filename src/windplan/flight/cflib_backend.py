@@ -114,7 +114,6 @@ from windplan.planning.crazyflie import (
     PIECE_BYTES,
     TRAJECTORY_MEMORY_BYTES,
     Poly4DPiece,
-    evaluate_poly4d,
     pack_poly4d,
 )
 from windplan.planning.errors import PlanningError
@@ -455,15 +454,8 @@ class CflibBackend:
                               f"than the Crazyflie's {TRAJECTORY_MEMORY_BYTES}-byte trajectory memory "
                               f"({MAX_PIECES} pieces); re-plan with a looser poly4d_error_m")
         fence = Geofence.for_plan(plan, self.geofence_margin_m)
-        fence.check_plan(plan)
+        fence.check_plan(plan)  # the trajectory and the pieces, as every backend checks them
         duration = float(sum(np.float32(p.duration) for p in pieces))
-        t = np.linspace(0.0, duration, max(2, int(duration / 0.01) + 1))
-        excess = fence.excess(evaluate_poly4d(pieces, t))
-        if excess.max() > 0:
-            i = int(np.argmax(excess))
-            raise FlightError(f"the plan's Poly4D pieces (what the Crazyflie flies) leave the geofence "
-                              f"lo={fence.box.lo} hi={fence.box.hi} by {excess[i]:.3f} m at t={t[i]:.2f} s; "
-                              f"refusing to fly")
         lo = np.array(fence.box.lo, dtype=float)
         lo[2] = min(lo[2], float(plan.origin[2]) - GROUND_CLEARANCE_M)
         ground_fence = Geofence(Box(tuple(lo.tolist()), tuple(fence.box.hi)))
@@ -1078,7 +1070,7 @@ class _Flight:
             q = v[:, :4] / np.linalg.norm(v[:, :4], axis=1, keepdims=True)
             quat = resample_attitude(t, ts, q)
             w = np.radians(resample(t, ts, v[:, 4:7]))
-        target = self.plan.trajectory.position(t) if len(t) else np.zeros((0, 3))
+        target = self.plan.reference.position(t) if len(t) else np.zeros((0, 3))
         counts = {k: len(v) for k, v in raw.items()}
         rates = {k: float((len(s[0]) - 1) / (s[0][-1] - s[0][0])) if len(s[0]) > 1 and s[0][-1] > s[0][0] else 0.0
                  for k, s in series.items()}

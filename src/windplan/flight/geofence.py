@@ -2,8 +2,10 @@
 
 The fence is the plan's corridor (or, without one, the planning grid) grown by
 ``margin_m`` on every side and then clipped to the grid, i.e. to the walls, floor and
-ceiling of the scene. A plan whose trajectory leaves the fence is refused before take-off;
-a vehicle that leaves it in flight lands (see the backends).
+ceiling of the scene. A plan whose trajectory or Poly4D pieces (what a vehicle flies, see
+:attr:`windplan.planning.Plan.reference`) leave the fence is refused before take-off, by
+:meth:`Geofence.check_plan`, the one check every backend runs; a vehicle that leaves it in
+flight lands (see the backends).
 """
 
 from __future__ import annotations
@@ -48,11 +50,16 @@ class Geofence:
         return np.linalg.norm(out, axis=-1)
 
     def check_plan(self, plan: Plan, dt: float = 0.01) -> None:
-        """Refuse a plan whose trajectory leaves the fence, saying where, when and by how much."""
-        t, pos = plan.trajectory.sample(dt)
-        excess = self.excess(pos)
-        if excess.max() > 0:
-            i = int(np.argmax(excess))
-            raise FlightError(
-                f"the trajectory leaves the geofence lo={self.box.lo} hi={self.box.hi} by {excess[i]:.3f} m "
-                f"at t={t[i]:.2f} s, position {tuple(np.round(pos[i], 3))}; refusing to fly")
+        """Refuse a plan whose trajectory, or whose Poly4D pieces when it has them, leave the fence,
+        saying which, where, when and by how much (FlightError)."""
+        curves = [("the trajectory leaves", plan.trajectory)]
+        if plan.poly4d:
+            curves.append(("the plan's Poly4D pieces (what the vehicle flies) leave", plan.reference))
+        for what, curve in curves:
+            t, pos = curve.sample(dt)
+            excess = self.excess(pos)
+            if excess.max() > 0:
+                i = int(np.argmax(excess))
+                raise FlightError(
+                    f"{what} the geofence lo={self.box.lo} hi={self.box.hi} by {excess[i]:.3f} m "
+                    f"at t={t[i]:.2f} s, position {tuple(np.round(pos[i], 3))}; refusing to fly")

@@ -2,8 +2,11 @@
 
 One flight (:meth:`SimBackend.fly`)
 
-1. The plan is checked against its geofence (:class:`~windplan.flight.geofence.Geofence`);
-   a plan that leaves it raises :class:`~windplan.flight.errors.FlightError` and nothing flies.
+1. The plan is checked against its geofence (:meth:`~windplan.flight.geofence.Geofence.check_plan`,
+   trajectory and Poly4D pieces); a plan that leaves it raises
+   :class:`~windplan.flight.errors.FlightError` and nothing flies. The vehicle flies the plan's
+   :attr:`~windplan.planning.Plan.reference`: its Poly4D pieces when it has them, as a
+   Crazyflie's high-level commander does, else the spline.
 2. The vehicle starts at rest at the plan's start with hover rotor speeds and hovers there
    in the wind for ``settle_s`` (real flights hover before starting; the position integral
    takes up the steady drag), at negative times; ``t = 0`` is the start of the trajectory.
@@ -295,8 +298,12 @@ class SimBackend:
         hover = math.sqrt(params["mass"] * 9.81 / (params["num_rotors"] * params["k_eta"]))
         state = {"x": start.copy(), "v": np.zeros(3), "q": np.array([0.0, 0.0, 0.0, 1.0]), "w": np.zeros(3),
                  "wind": np.zeros(3), "rotor_speeds": np.full(params["num_rotors"], hover)}
+        # RK45 as rotorpy's default, started at the full step: rotorpy would pick the first step
+        # by scipy's heuristic each step (two extra evaluations of the dynamics), which the error
+        # control then takes back to the step anyway (bit-identical flights, 8 % less CPU measured)
         vehicle = self._rp["Multirotor"](params, initial_state=copy.deepcopy(state),
-                                         control_abstraction="cmd_motor_speeds", aero=True)
+                                         control_abstraction="cmd_motor_speeds", aero=True,
+                                         integrator_kwargs={"method": "RK45", "first_step": 1.0 / self.sim_rate_hz})
         control = IntegralSE3Control(self._rp["SE3Control"](params), self.position_ki, self.integral_limit)
         return vehicle, state, control
 
@@ -358,7 +365,7 @@ class SimBackend:
         fence.check_plan(plan)
         if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
             raise FlightError(f"seed must be an integer >= 0, got {seed!r}")
-        traj = plan.trajectory
+        traj = plan.reference
         dt = 1.0 / self.sim_rate_hz
         n_settle = round(self.settle_s * self.sim_rate_hz)
         n_traj = math.ceil(traj.duration * self.sim_rate_hz - 1e-9)
@@ -443,6 +450,7 @@ class SimBackend:
             "tracking_lost_at_s": self.tracking_lost_at_s, "landing_speed_m_s": self.landing_speed_m_s,
             "completed": completed, "failsafe": failsafe_kind, "failsafe_t": t_fs,
             "simulated_s": float(rec_t[-1] - rec_t[0]), "wall_s": wall,
+            "reference": "poly4d" if plan.poly4d else "spline",
         }
         return FlightLog(t=t_log, position=position, velocity=velocity, attitude=attitude, angular_velocity=rates,
                          target=traj.position(t_log), events=events, meta=meta)

@@ -17,7 +17,7 @@ import numpy as np
 from scipy.interpolate import BSpline
 
 from windplan.geometry.scene import Box
-from windplan.planning.crazyflie import Poly4DPiece, fit_poly4d
+from windplan.planning.crazyflie import PieceTrajectory, Poly4DPiece, fit_poly4d
 from windplan.planning.errors import PlanningError
 from windplan.planning.safety import ClearanceChecker
 from windplan.planning.search import PathResult, find_path, path_cost, polyline_cost
@@ -73,6 +73,12 @@ class Plan:
     weights: dict[str, float] | None = None
     source: dict[str, Any] = field(default_factory=dict)
     limits: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def reference(self) -> Trajectory | PieceTrajectory:
+        """What a vehicle is commanded to fly: the Poly4D pieces when the plan has them (a Crazyflie
+        flies those), else the spline. Every flight backend flies and scores against this."""
+        return PieceTrajectory(tuple(self.poly4d)) if self.poly4d else self.trajectory
 
     # --- files ---------------------------------------------------------------------------
     def to_dict(self, sample_dt: float = 0.1) -> dict[str, Any]:
