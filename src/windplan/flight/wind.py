@@ -33,15 +33,11 @@ from typing import Any
 
 import numpy as np
 
+from windplan.challenge.turbulence import ESCUDIER_CAP, KAPPA, MIN_ADVECTION_SPEED, eddy_time_scale, mixing_length
 from windplan.flight.errors import FlightError
 from windplan.geometry.sdf import signed_distance
 
-#: von Karman constant of the mixing length.
-KAPPA = 0.41
-#: Escudier's cap of the mixing length, as a fraction of the boundary-layer depth.
-ESCUDIER_CAP = 0.09
-#: Smallest advection speed [m/s] of the eddies (keeps tau finite where the air is nearly still).
-MIN_ADVECTION_SPEED = 0.1
+__all__ = ["ESCUDIER_CAP", "KAPPA", "MIN_ADVECTION_SPEED", "CfdWind", "check_fields", "check_occupancy"]
 
 
 def _check_grid(dx: float, origin: Any) -> tuple[float, np.ndarray]:
@@ -191,13 +187,10 @@ class CfdWind:
     def _length(self, p: np.ndarray, row: np.ndarray) -> np.ndarray:
         if self.length_scale_m is not None:
             return np.full(len(p), self.length_scale_m)
-        d = np.minimum(p[:, 2] - self.origin[2], row[:, 4])
-        # the grid resolves nothing closer to a wall than the first fluid cell centre
-        return np.clip(KAPPA * np.maximum(d, self.dx / 2), None, self.max_length_scale_m)
+        return mixing_length(p[:, 2] - self.origin[2], row[:, 4], self.dx, self.max_length_scale_m)
 
     def _tau(self, row: np.ndarray, length: np.ndarray) -> np.ndarray:
-        speed = np.linalg.norm(row[:, :3], axis=1) + np.sqrt(row[:, 3])
-        return length / np.maximum(speed, MIN_ADVECTION_SPEED)
+        return eddy_time_scale(length, np.linalg.norm(row[:, :3], axis=1), row[:, 3])
 
     def length_scale(self, points: np.ndarray) -> np.ndarray:
         """Eddy length scale ``l`` [m] at ``points`` ``(..., 3)``: shape ``(...)``.
