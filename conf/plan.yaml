@@ -7,7 +7,8 @@ defaults:
   - _self_
   - paths: default
   - scenario: scenario1
-  - challenge: default
+  - challenge: paper
+  - vehicle: crazyflie_brushless
   - planner: default
 
 source: null            # surrogate | cfd | naive; null = surrogate and naive (the shipped default)

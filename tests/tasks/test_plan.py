@@ -72,6 +72,24 @@ def test_compare_judges_every_plan_on_the_cfd_field(tmp_path, coarse_flow):
     assert "CFD cost" in (tmp_path / "cfd" / "comparison.txt").read_text()
 
 
+def test_the_vehicle_challenge_plans_on_its_own_field_and_judges_there(tmp_path, coarse_flow):
+    rows = run(_compose("plan", ["challenge=vehicle", "compare=false", "source=cfd", *COARSE,
+                                 f"paths.output_dir={tmp_path / 'cfd'}", f"cfd_flow={coarse_flow}"]))
+    assert rows[0]["regret"] == pytest.approx(0.0, abs=1e-12)  # the optimum of the vehicle field on the CFD wind
+    plan = load_plan(tmp_path / "cfd" / "plan_cfd.json")
+    assert plan.source["challenge"] == "vehicle" and plan.source["vehicle"]["name"] == "crazyflie_brushless"
+    assert set(plan.weights) >= {"wind_change", "time_weight_m"} and plan.source["informed_weights"]["w1"] == 1.0
+    naive = run(_compose("plan", ["challenge=vehicle", "source=naive", *COARSE, f"paths.output_dir={tmp_path / 'n'}",
+                                  f"cfd_flow={coarse_flow}"]))
+    naive_plan = load_plan(tmp_path / "n" / "plan_naive.json")
+    assert naive_plan.source["challenge"] == "paper" and naive_plan.weights["w1"] == 0  # the paper's flow-naive plan
+    assert naive[0]["cfd_optimal_cost"] == pytest.approx(rows[0]["cfd_optimal_cost"], rel=1e-12)
+    assert naive[0]["cost_on_cfd"] >= rows[0]["cost_on_cfd"] - 1e-9
+    paper = run(_compose("plan", ["challenge=paper", "challenge.w2=3", "source=cfd", *COARSE,
+                                  f"paths.output_dir={tmp_path / 'p'}", f"cfd_flow={coarse_flow}"]))
+    assert load_plan(tmp_path / "p" / "plan_cfd.json").weights["w2"] == 3.0 and paper[0]["regret"] == pytest.approx(0)
+
+
 @pytest.mark.parametrize(
     ("overrides", "message"),
     [
@@ -86,6 +104,12 @@ def test_compare_judges_every_plan_on_the_cfd_field(tmp_path, coarse_flow):
         (["source=cfd"], "no CFD flow"),
         (["source=surrogate", "checkpoint=/nonexistent.ckpt"], "no surrogate checkpoint"),
         (["source=wind"], "unknown source"),
+        (["challenge.name=tke"], r"unknown challenge 'tke'; choose one of \['paper', 'vehicle'\]"),
+        (["challenge=vehicle", "vehicle.mass_kg=0"], "mass_kg must be a finite number > 0"),
+        (["challenge=vehicle", "vehicle.rotor_drag=-1e-6"], "rotor_drag must be a finite number > 0"),
+        (["challenge=vehicle", "vehicle.ki=[4,4,0]"], "bandwidth"),
+        (["challenge=vehicle", "vehicle.mass_kg=0.05"], "fitted for another vehicle"),
+        (["challenge=vehicle", "challenge.calibration=/nonexistent.json"], "no vehicle calibration"),
     ],
 )
 def test_bad_requests_fail_clearly_and_write_nothing(tmp_path, overrides, message):

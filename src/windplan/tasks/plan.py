@@ -1,6 +1,11 @@
 """``python plan.py``: wind-aware plans for a scenario from surrogate, CFD or flow-naive costs.
 
-Every plan is also judged on the **CFD** challenge field when one is available: its path
+``challenge=paper`` (the default) plans on the paper's challenge (Eq. 1); ``challenge=vehicle``
+on the vehicle-aware challenge of ``conf/vehicle`` (:mod:`windplan.challenge.vehicle`, a cell
+cost and a per-edge term, with the calibration it names). The flow-naive plan is the paper's
+(``w1 = w4 = 0``: obstacles known, wind ignored) under either.
+
+Every plan is also judged on the **CFD** field of the selected challenge when one is available: its path
 cost there and its regret against the CFD-optimal path,
 ``regret = C_cfd(plan) / C_cfd(optimum) - 1``, the optimum being the exact search on the CFD
 challenge field with the same clearance (0 for the CFD plan; no plan can beat it).
@@ -24,6 +29,13 @@ import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
 from windplan.challenge import ChallengeWeights, flight_challenge, no_fly_zone
+from windplan.challenge.vehicle import (
+    Calibration,
+    VehicleModel,
+    check_challenge_name,
+    load_calibration,
+    vehicle_challenge,
+)
 from windplan.geometry import Box, Scene
 from windplan.planning import (
     ClearanceChecker,
@@ -49,13 +61,60 @@ class PlanTaskError(ValueError):
 
 @dataclass
 class Case:
-    """One planning source: its wind field (None for naive), challenge field and plan."""
+    """One planning source: its wind field (None for naive), paper weights, the cost it plans on
+    (``challenge`` per cell, ``variation`` per edge or None) and its plan. ``paper`` is its paper
+    challenge field, for the no-fly map (the same under either challenge)."""
 
     source: str
     flow: np.ndarray | None
     weights: ChallengeWeights
     challenge: np.ndarray
     plan: Plan | None = None
+    variation: np.ndarray | None = None
+    paper: np.ndarray | None = None
+
+
+@dataclass(frozen=True)
+class ChallengeSpec:
+    """The selected challenge: ``name``, the paper's informed weights, and for ``vehicle`` the calibration."""
+
+    name: str
+    informed: ChallengeWeights
+    calibration: Calibration | None = None
+
+    def field(self, flow: np.ndarray | None, scene: Scene, speed: float) -> tuple[np.ndarray, np.ndarray | None]:
+        """Cell cost and per-edge variation (None for the paper's) of a wind ``flow`` (None: the naive plan)."""
+        if self.name == "paper" or flow is None:
+            weights = self.informed if flow is not None else self.informed.with_(w1=0.0, w4=0.0)
+            return challenge_field(flow, scene, weights), None
+        assert self.calibration is not None
+        vc = vehicle_challenge(flow[:3], flow[3], scene.occupancy, scene.dx, self.calibration.vehicle,
+                               self.calibration.coefficients, speed)
+        return vc.cost, vc.variation
+
+
+def challenge_spec(cfg: DictConfig) -> ChallengeSpec:
+    """The ``challenge`` config group as a :class:`ChallengeSpec`; PlanTaskError names a bad entry."""
+    spec = OmegaConf.to_container(cfg.challenge, resolve=True)
+    try:
+        name = check_challenge_name(spec.pop("name", "paper"))
+    except ValueError as exc:
+        raise PlanTaskError(str(exc)) from None
+    spec.pop("no_fly_quantile", None)
+    paper = spec.pop("paper", None) if name == "vehicle" else spec
+    try:
+        informed = ChallengeWeights(**paper)
+    except (TypeError, ValueError) as exc:
+        raise PlanTaskError(f"bad challenge weights {paper}: {exc}") from exc
+    if name == "paper":
+        return ChallengeSpec(name, informed)
+    try:
+        vehicle = VehicleModel.from_dict(OmegaConf.to_container(cfg.vehicle, resolve=True))
+        calibration = load_calibration(spec["calibration"], vehicle)
+        coefficients = calibration.coefficients.with_(**spec.get("coefficients", {}))
+    except (TypeError, ValueError) as exc:
+        raise PlanTaskError(str(exc)) from None
+    return ChallengeSpec(name, informed, Calibration(vehicle, coefficients, calibration.provenance))
 
 
 def selected_sources(cfg: DictConfig) -> list[str]:
@@ -121,11 +180,9 @@ def compute(cfg: DictConfig) -> tuple[Scene, Box | None, list[Case], list[dict[s
     corridor = corridor_of(spec)
     start, goal = _endpoint(cfg.start, "start", scene, corridor), _endpoint(cfg.goal, "goal", scene, corridor)
     speed, wind_from = float(cfg.speed), float(cfg.wind_from_deg)
-    weight_spec = {k: v for k, v in OmegaConf.to_container(cfg.challenge, resolve=True).items() if k != "no_fly_quantile"}
-    try:
-        informed = ChallengeWeights(**weight_spec)
-    except (TypeError, ValueError) as exc:
-        raise PlanTaskError(f"bad challenge weights {weight_spec}: {exc}") from exc
+    chosen = challenge_spec(cfg)
+    informed = chosen.informed
+    planner = OmegaConf.to_container(cfg.planner, resolve=True)
     sources = selected_sources(cfg)
     cfd = None
     if "cfd" in sources or cfg.judge_on_cfd:
@@ -140,24 +197,32 @@ def compute(cfg: DictConfig) -> tuple[Scene, Box | None, list[Case], list[dict[s
         flow = {"cfd": cfd, "naive": None}.get(source) if source != "surrogate" else surrogate_flow(cfg, scene, speed, wind_from)
         weights = informed.with_(w1=0.0, w4=0.0) if source == "naive" else informed
         try:
-            cases.append(Case(source, flow, weights, challenge_field(flow, scene, weights)))
+            paper = challenge_field(flow, scene, weights)
+            cost, variation = (paper, None) if chosen.name == "paper" else chosen.field(flow, scene, planner["v_max"])
+            cases.append(Case(source, flow, weights, cost, variation=variation, paper=paper))
         except ValueError as exc:
             raise PlanTaskError(f"the {source} field cannot make a challenge field: {exc}") from exc
-    planner = OmegaConf.to_container(cfg.planner, resolve=True)
     # fly.py scores every plan on the CFD field with the informed weights and reads the wind from cfd_flow.
-    provenance = {"scenario": scene.name, "speed": speed, "wind_from_deg": wind_from,
+    provenance = {"scenario": scene.name, "speed": speed, "wind_from_deg": wind_from, "challenge": chosen.name,
                   "informed_weights": informed.as_dict(), "cfd_flow": str(Path(cfg.cfd_flow).resolve())}
+    if chosen.calibration is not None:
+        provenance.update(vehicle=chosen.calibration.vehicle.as_dict(),
+                          calibration=str(Path(cfg.challenge.calibration).resolve()))
     for case in cases:
+        vehicle_case = case.variation is not None
+        weights = chosen.calibration.coefficients.as_dict() if vehicle_case else case.weights.as_dict()
         try:
             case.plan = plan_flight(case.challenge, scene.occupancy, start, goal, dx=scene.dx, origin=scene.origin,
-                                    corridor=corridor, weights=case.weights.as_dict(),
+                                    corridor=corridor, weights=weights, variation=case.variation,
                                     source=dict(provenance, source=case.source,
+                                                challenge=chosen.name if vehicle_case else "paper",
                                                 checkpoint=str(cfg.checkpoint) if case.source == "surrogate" else None),
                                     **planner)
         except PlanningError as exc:
             raise PlanTaskError(f"{case.source} plan: {exc}") from exc
-    rows = comparison(cases, scene, cfd, informed, start, goal, corridor, planner["clearance_m"])
-    conservative = np.maximum.reduce([c.challenge for c in cases])
+    judge = chosen.field(cfd, scene, planner["v_max"]) if cfd is not None else None
+    rows = comparison(cases, scene, judge, start, goal, corridor, planner["clearance_m"])
+    conservative = np.maximum.reduce([c.paper for c in cases])
     nofly = no_fly_zone(conservative, scene.occupancy, dx=scene.dx, origin=scene.origin,
                         quantile=cfg.challenge.no_fly_quantile,
                         meta={"scenario": scene.name, "sources": [c.source for c in cases],
@@ -165,20 +230,21 @@ def compute(cfg: DictConfig) -> tuple[Scene, Box | None, list[Case], list[dict[s
     return scene, corridor, cases, rows, nofly
 
 
-def comparison(cases: list[Case], scene: Scene, cfd: np.ndarray | None, informed: ChallengeWeights,
+def comparison(cases: list[Case], scene: Scene, judge: tuple[np.ndarray, np.ndarray | None] | None,
                start: tuple[float, float, float], goal: tuple[float, float, float], corridor: Box | None,
                clearance_m: float) -> list[dict[str, Any]]:
     """One row per plan: length, flight time, own cost, and cost and regret on the CFD challenge field.
 
-    The regret's reference is the CFD-optimal path: the exact search on the CFD challenge
-    field with the planner's clearance, whether or not a CFD plan was asked for.
+    ``judge`` is the selected challenge on the CFD wind (cell cost, per-edge variation or None),
+    None without a CFD wind. The regret's reference is the CFD-optimal path: the exact search on
+    that field with the planner's clearance, whether or not a CFD plan was asked for.
     """
-    f_cfd = challenge_field(cfd, scene, informed) if cfd is not None else None
+    f_cfd, v_cfd = judge if judge is not None else (None, None)
     rows = []
     for case in cases:
         plan = case.plan
         assert plan is not None
-        t, pos = plan.trajectory.sample(0.02)
+        _, pos = plan.trajectory.sample(0.02)
         row: dict[str, Any] = {
             "source": case.source,
             "path_length_m": float(np.linalg.norm(np.diff(pos, axis=0), axis=1).sum()),
@@ -187,13 +253,14 @@ def comparison(cases: list[Case], scene: Scene, cfd: np.ndarray | None, informed
             "poly4d_pieces": len(plan.poly4d),
         }
         if f_cfd is not None:
-            row["cost_on_cfd"] = path_cost(f_cfd, plan.cells, dx=scene.dx)
-            row["trajectory_cost_on_cfd"] = polyline_cost(f_cfd, pos, dx=scene.dx, origin=scene.origin)
+            row["cost_on_cfd"] = path_cost(f_cfd, plan.cells, dx=scene.dx, variation=v_cfd)
+            row["trajectory_cost_on_cfd"] = polyline_cost(f_cfd, pos, dx=scene.dx, origin=scene.origin, variation=v_cfd)
         rows.append(row)
     if f_cfd is not None:
         checker = ClearanceChecker(scene.occupancy, scene.dx, scene.origin, clearance_m)
         searched = checker.inflate(f_cfd) if clearance_m > 0 else f_cfd
-        optimum = find_path(searched, start, goal, dx=scene.dx, origin=scene.origin, corridor=corridor).cost
+        optimum = find_path(searched, start, goal, dx=scene.dx, origin=scene.origin, corridor=corridor,
+                            variation=v_cfd).cost
         for row in rows:
             row["cfd_optimal_cost"] = optimum
             row["regret"] = max(0.0, row["cost_on_cfd"] / optimum - 1.0)
@@ -235,8 +302,9 @@ def write_outputs(out: Path, scene: Scene, corridor: Box | None, cases: list[Cas
     nofly.save(out / "nofly.npz")
     # The background is an informed challenge field when one was planned (the paper's figure).
     shown = next((c for c in cases if c.source != "naive"), cases[0])
-    plot_plans(scene, corridor, [(c.source, c.plan) for c in cases], shown.challenge, f"{shown.source} challenge",
-               nofly.mask, out)
+    # the vehicle challenge's cells are nearly uniform (its wind term lives on the edges): show the paper's field
+    field, title = (shown.challenge, "challenge") if shown.variation is None else (shown.paper, "paper challenge")
+    plot_plans(scene, corridor, [(c.source, c.plan) for c in cases], field, f"{shown.source} {title}", nofly.mask, out)
 
 
 def run(cfg: DictConfig) -> list[dict[str, Any]]:

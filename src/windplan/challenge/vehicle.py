@@ -1,0 +1,437 @@
+"""A vehicle-aware flight challenge in physical units: the tracking error a wind field will cost.
+
+The paper's challenge (:mod:`windplan.challenge.metric`) scores the air by normalised gradient
+and TKE. This one prices what actually displaces a small multirotor flying a trajectory with
+a position controller: the changes of the **mean** wind it meets, which change its rotor drag
+faster than the position loop can reject them. Every term is a time-integrated tracking error
+[m s]; a path's cost is the expected ``int |p(t) - p_target(t)| dt`` plus a price for its
+flight time, so ``cost / flight time`` is a predicted mean displacement [m].
+
+Disturbance
+    A vehicle hovering in the wind ``u`` [m/s] feels the aerodynamic acceleration
+    (rotorpy's ``Multirotor`` with ``aero=True``): rotor drag ``-omega_i K (v_air)`` per rotor
+    with ``K = diag(k_d, k_d, k_z)`` in the body frame, and translational lift ``k_h |v_air,xy|^2``
+    per rotor along the rotor axis. At the hover rotor speed ``omega_h = sqrt(m g / (n k_eta))``
+    and for a vehicle at rest relative to the ground (its own 0.5 m/s is neglected against the
+    wind's metres per second)::
+
+        a(u) = (D_h u_x, D_h u_y, D_z u_z + L (u_x^2 + u_y^2)),
+        D_h = n k_d omega_h / m,   D_z = n k_z omega_h / m,   L = n k_h / m
+
+    (the Crazyflie 2.1 Brushless: ``D_h = 0.755 1/s``, ``D_z = 1.77 1/s``, ``L = 0.101 1/m``).
+
+Position loop
+    With the integral of :class:`windplan.flight.sim.IntegralSE3Control`, each axis obeys
+    ``e'' + (kd + D) e' + kp e + ki int e = a_d(t) - a_d(0)`` (the drag of the vehicle's own
+    error velocity adds ``D`` to the damping). Hence ``e = k * da/dt`` with ``k`` the impulse
+    response of ``1 / P(s)``, ``P(s) = s^3 + (kd + D) s^2 + kp s + ki``, and
+
+        int |e| dt = TV(k * a),
+
+    the total variation of the disturbance filtered by the loop: every change ``delta a`` of
+    the disturbance costs ``|delta a| / ki`` of integrated error (``int k = 1 / P(0) = 1 / ki``,
+    the final-value theorem) unless the next change undoes it within the loop's memory.
+    Along a flight at speed ``v`` the filter is, to second order, a delay (which the total
+    variation ignores) and a spread ``sigma_t`` (the kernel's standard deviation,
+    ``sqrt(a1^2 - 2 a2 a0) / a0`` for ``P = s^3 + a2 s^2 + a1 s + a0``), i.e. a smoothing of the
+    field over ``v sigma_t`` along the path. The challenge therefore carries the *variation
+    field* ``V = beta diag(1 / ki) G_s * a(u)`` [m s]: the disturbance smoothed by a Gaussian of
+    ``smoothing * v * sigma_t`` [m] per axis (over fluid cells only) and weighted per axis by
+    ``1 / ki``; the planner adds ``|V(v) - V(u)|`` to each step
+    (:func:`windplan.planning.find_path`), so a path pays the total variation of ``V``.
+
+Gusts
+    The simulator's OU gusts of variance ``2k/3`` and correlation time ``tau``
+    (:mod:`windplan.challenge.turbulence`) reach the error through ``D s / P(s)``; their rms
+    error ``e_g(x) = D sigma_u sqrt(int |j w / P(j w)|^2 S_tau(w) dw / 2 pi)`` per axis, for the
+    OU spectrum ``S_tau(w) = 2 tau / (1 + w^2 tau^2)``, costs ``gust * |e_g| / v`` per metre.
+
+Proximity
+    A touch needs a tracking error larger than the clearance between the vehicle's rim
+    (``radius_m``) and a building (or its foot and the floor); with an error of typical size
+    ``contact_width_m``, ``contact_weight_m_s * exp(-c^2 / (2 w^2)) / v`` per metre, ``c`` the
+    clearance at the cell centre (0 when negative).
+
+Time
+    Each second of flight costs ``time_weight_m`` [m s per s], ``time_weight_m / v`` per metre:
+    what keeps detours short (> 0, it bounds every cell's cost from below).
+
+The coefficients ``wind_change`` (beta), ``smoothing``, ``gust``, ``time_weight_m``,
+``contact_weight_m_s`` and ``contact_width_m`` are calibrated on simulated flights
+(``python bench/flight_study.py calibrate``) and stored per vehicle in
+``data/calibration/<vehicle>.json`` (:func:`load_calibration`); first principles give
+``wind_change = smoothing = gust = 1``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from dataclasses import asdict, dataclass, field, fields, replace
+from typing import Any
+
+import numpy as np
+from scipy import ndimage
+
+from windplan.challenge.turbulence import ESCUDIER_CAP, eddy_time_scale, mixing_length
+from windplan.geometry.sdf import signed_distance
+
+GRAVITY = 9.81  # [m/s^2]
+CALIBRATION_FORMAT = "windplan.vehicle-calibration"
+CALIBRATION_VERSION = 1
+#: The challenges ``plan.py`` knows (``challenge=<name>``).
+CHALLENGES = ("paper", "vehicle")
+
+
+def check_challenge_name(name: Any) -> str:
+    """``name`` if it is one of :data:`CHALLENGES`, else a one-line ValueError naming the choices."""
+    if name not in CHALLENGES:
+        raise ValueError(f"unknown challenge {name!r}; choose one of {list(CHALLENGES)}")
+    return str(name)
+
+
+def _positive(owner: str, name: str, value: Any, *, strict: bool = True) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)) \
+            or not math.isfinite(float(value)) or (float(value) <= 0 if strict else float(value) < 0):
+        raise ValueError(f"{owner} {name} must be a finite number {'> 0' if strict else '>= 0'}, got {value!r}")
+    return float(value)
+
+
+def _gains(name: str, value: Any) -> tuple[float, float, float]:
+    v = np.broadcast_to(np.asarray(value, dtype=float), (3,)) if np.ndim(value) == 0 else np.asarray(value, float)
+    if v.shape != (3,) or not np.all(np.isfinite(v)) or np.any(v <= 0):
+        raise ValueError(f"vehicle {name} (the position loop's bandwidth) must be three finite gains > 0 (x, y, z), "
+                         f"got {value!r}")
+    return (float(v[0]), float(v[1]), float(v[2]))
+
+
+@dataclass(frozen=True)
+class VehicleModel:
+    """What the challenge needs to know about a multirotor and its position controller (SI units).
+
+    The defaults are rotorpy's Crazyflie 2.1 Brushless (``crazyfliebrushless_params``) with
+    rotorpy's ``SE3Control`` position gains and the simulator's position integral
+    (:data:`windplan.flight.sim.DEFAULT_KI`); ``conf/vehicle/`` holds them and other vehicles.
+
+    Attributes
+    ----------
+    name
+        Label (the calibration file is ``data/calibration/<name>.json``).
+    mass_kg
+        Mass [kg] (> 0).
+    num_rotors
+        Number of rotors (>= 1).
+    thrust_coefficient
+        ``k_eta`` [N/(rad/s)^2]: thrust ``k_eta omega^2`` per rotor (> 0).
+    rotor_drag
+        ``k_d`` [N/(rad m/s) = kg/rad]: in-plane rotor drag (H force) ``-k_d omega v_air`` per rotor (> 0).
+    inflow_drag
+        ``k_z`` [kg/rad]: the same along the rotor axis (>= 0).
+    translational_lift
+        ``k_h`` [kg/m]: extra thrust ``k_h |v_air,xy|^2`` per rotor (>= 0).
+    kp, kd, ki
+        Position-loop gains per axis (x, y, z): [1/s^2], [1/s], [1/s^3] (> 0; ``ki`` below
+        ``kp (kd + D)`` for a stable loop).
+    radius_m
+        Radius of the prop guards [m] (> 0): a touch is the rim reaching a building.
+    foot_m
+        Lowest point below the rotor plane [m] (>= 0), for the floor.
+    """
+
+    name: str = "crazyflie_brushless"
+    mass_kg: float = 0.044
+    num_rotors: int = 4
+    thrust_coefficient: float = 4.052e-08
+    rotor_drag: float = 5.09e-06
+    inflow_drag: float = 1.19e-05
+    translational_lift: float = 1.11e-03
+    kp: tuple[float, float, float] = (6.5, 6.5, 15.0)
+    kd: tuple[float, float, float] = (4.0, 4.0, 9.0)
+    ki: tuple[float, float, float] = (4.0, 4.0, 8.0)
+    radius_m: float = 0.08
+    foot_m: float = 0.03
+
+    def __post_init__(self) -> None:
+        owner = f"vehicle {self.name!r}"
+        for name in ("mass_kg", "thrust_coefficient", "rotor_drag", "radius_m"):
+            object.__setattr__(self, name, _positive(owner, name, getattr(self, name)))
+        for name in ("inflow_drag", "translational_lift", "foot_m"):
+            object.__setattr__(self, name, _positive(owner, name, getattr(self, name), strict=False))
+        if isinstance(self.num_rotors, bool) or not isinstance(self.num_rotors, (int, np.integer)) or self.num_rotors < 1:
+            raise ValueError(f"{owner} num_rotors must be a whole number >= 1, got {self.num_rotors!r}")
+        for name in ("kp", "kd", "ki"):
+            object.__setattr__(self, name, _gains(name, getattr(self, name)))
+        damping = np.asarray(self.kd) + self.drag_rate
+        unstable = np.asarray(self.ki) >= np.asarray(self.kp) * damping
+        if unstable.any():
+            axis = "xyz"[int(np.argmax(unstable))]
+            raise ValueError(f"{owner}: the position loop is unstable on {axis} (ki must be < kp (kd + D) = "
+                             f"{float((np.asarray(self.kp) * damping)[int(np.argmax(unstable))]):.3g}, "
+                             f"got ki = {self.ki[int(np.argmax(unstable))]})")
+
+    @classmethod
+    def from_rotorpy(cls, params: dict[str, Any], name: str, **controller: Any) -> VehicleModel:
+        """A model from a rotorpy ``quad_params`` dict (mass, k_eta, k_d, k_z, k_h, num_rotors); the
+        controller gains, radius and foot come from ``controller`` or the defaults."""
+        return cls(name=name, mass_kg=params["mass"], num_rotors=int(params["num_rotors"]),
+                   thrust_coefficient=params["k_eta"], rotor_drag=params["k_d"], inflow_drag=params.get("k_z", 0.0),
+                   translational_lift=params.get("k_h", 0.0), **controller)
+
+    @classmethod
+    def from_dict(cls, spec: dict[str, Any]) -> VehicleModel:
+        """From a plain dict (a ``conf/vehicle`` entry); unknown keys are an error naming them."""
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(spec) - known)
+        if unknown:
+            raise ValueError(f"unknown vehicle parameters {unknown}; known: {sorted(known)}")
+        values = dict(spec)
+        for name in ("kp", "kd", "ki"):
+            if name in values and np.ndim(values[name]) > 0:
+                values[name] = tuple(float(v) for v in values[name])
+        return cls(**values)
+
+    def as_dict(self) -> dict[str, Any]:
+        out = asdict(self)
+        for name in ("kp", "kd", "ki"):
+            out[name] = list(out[name])
+        return out
+
+    # --- derived physics ----------------------------------------------------------------------
+    @property
+    def hover_rotor_speed(self) -> float:
+        """``omega_h = sqrt(m g / (n k_eta))`` [rad/s]."""
+        return math.sqrt(self.mass_kg * GRAVITY / (self.num_rotors * self.thrust_coefficient))
+
+    @property
+    def drag_rate(self) -> np.ndarray:
+        """``(D_h, D_h, D_z)`` [1/s]: drag acceleration per m/s of airspeed at hover (see the module docstring)."""
+        per = self.num_rotors * self.hover_rotor_speed / self.mass_kg
+        return np.array([self.rotor_drag, self.rotor_drag, self.inflow_drag]) * per
+
+    @property
+    def lift_rate(self) -> float:
+        """``L = n k_h / m`` [1/m]: vertical acceleration per (m/s)^2 of horizontal airspeed."""
+        return self.num_rotors * self.translational_lift / self.mass_kg
+
+    def disturbance(self, velocity: np.ndarray) -> np.ndarray:
+        """Aerodynamic acceleration ``a(u)`` [m/s^2] of the vehicle at rest in the wind ``velocity``
+        ``(3, ...)`` [m/s]: shape ``(3, ...)``."""
+        u = np.asarray(velocity, float)
+        d = self.drag_rate.reshape((3,) + (1,) * (u.ndim - 1))
+        a = d * u
+        a[2] = a[2] + self.lift_rate * (u[0] ** 2 + u[1] ** 2)
+        return a
+
+    def loop_polynomials(self) -> np.ndarray:
+        """``(3, 4)`` coefficients ``[1, kd + D, kp, ki]`` of ``P(s)`` per axis (highest power first)."""
+        return np.column_stack([np.ones(3), np.asarray(self.kd) + self.drag_rate, self.kp, self.ki])
+
+    def error_per_change(self) -> np.ndarray:
+        """``(3,)`` [s^2]: ``int e dt`` per unit step of the disturbance (``1 / ki``)."""
+        return 1.0 / np.asarray(self.ki)
+
+    def loop_spread_s(self) -> np.ndarray:
+        """``(3,)`` [s]: standard deviation of the loop's error kernel ``1 / P(s)`` (see the module docstring)."""
+        _, a2, a1, a0 = self.loop_polynomials().T
+        return np.sqrt(np.maximum(a1**2 - 2.0 * a2 * a0, 0.0)) / a0
+
+    def gust_gain(self, tau: np.ndarray) -> np.ndarray:
+        """``(3, ...)``: rms tracking error [m] per m/s of gust standard deviation, for OU gusts of
+        correlation time ``tau`` [s] (any shape): ``D sqrt(int |j w / P(j w)|^2 S_tau(w) dw / 2 pi)``."""
+        t = np.asarray(tau, float)
+        grid = np.geomspace(1e-4, 1e2, 64)  # [s]: interpolate in log tau
+        w = np.geomspace(1e-4, 1e4, 4000)  # [rad/s]
+        out = np.empty((3, *t.shape))
+        for i, poly in enumerate(self.loop_polynomials()):
+            h2 = np.abs(1j * w / np.polyval(poly, 1j * w)) ** 2
+            spectrum = 2.0 * grid[:, None] / (1.0 + (w[None, :] * grid[:, None]) ** 2)
+            var = np.trapezoid(h2[None, :] * spectrum, w, axis=1) / np.pi  # both signs of w
+            table = self.drag_rate[i] * np.sqrt(var)
+            out[i] = np.interp(np.log(np.clip(t, grid[0], grid[-1])), np.log(grid), table)
+        return out
+
+
+@dataclass(frozen=True)
+class VehicleCoefficients:
+    """The few free numbers of the vehicle-aware challenge (module docstring), calibrated on flights.
+
+    Attributes
+    ----------
+    wind_change
+        ``beta`` (dimensionless, >= 0): the share of ``|delta a| / ki`` that a change of the mean
+        wind really costs (1 for the linear loop).
+    smoothing
+        Multiplier (>= 0) of the smoothing length ``v sigma_t`` of the disturbance field (0: none).
+    gust
+        Multiplier (>= 0) of the gusts' rms error.
+    time_weight_m
+        [m s per s] (> 0): the price of one second of flight.
+    contact_weight_m_s
+        [m s] (>= 0): the price of a second spent at zero clearance.
+    contact_width_m
+        [m] (> 0): the tracking error against which a clearance is measured.
+    """
+
+    wind_change: float = 1.0
+    smoothing: float = 1.0
+    gust: float = 1.0
+    time_weight_m: float = 0.05
+    contact_weight_m_s: float = 0.0
+    contact_width_m: float = 0.1
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            strict = f.name in ("time_weight_m", "contact_width_m")
+            object.__setattr__(self, f.name, _positive("vehicle challenge coefficient", f.name,
+                                                       getattr(self, f.name), strict=strict))
+
+    def with_(self, **overrides: float) -> VehicleCoefficients:
+        """A copy with some coefficients replaced (validated again)."""
+        return replace(self, **overrides)
+
+    def as_dict(self) -> dict[str, float]:
+        return asdict(self)
+
+
+@dataclass(frozen=True)
+class Calibration:
+    """Calibrated coefficients of one vehicle, with where they came from (a ``data/calibration`` file)."""
+
+    vehicle: VehicleModel
+    coefficients: VehicleCoefficients
+    provenance: dict[str, Any] = field(default_factory=dict)
+
+    def save(self, path: str | os.PathLike[str]) -> None:
+        """Write the versioned JSON (atomically: a half-written file never replaces a good one)."""
+        data = {"format": CALIBRATION_FORMAT, "version": CALIBRATION_VERSION, "vehicle": self.vehicle.as_dict(),
+                "coefficients": self.coefficients.as_dict(), "provenance": self.provenance}
+        tmp = f"{os.fspath(path)}.tmp"
+        with open(tmp, "w", encoding="utf-8") as fh:
+            json.dump(data, fh, indent=1)
+        os.replace(tmp, path)
+
+
+def load_calibration(path: str | os.PathLike[str], vehicle: VehicleModel | None = None) -> Calibration:
+    """Read a calibration written by :meth:`Calibration.save`.
+
+    With ``vehicle`` given, the file must be for that vehicle (same parameters): coefficients
+    fitted for one airframe and controller do not carry over to another.
+
+    Raises
+    ------
+    ValueError
+        A missing, unreadable or foreign file, another version, or another vehicle (one line).
+    """
+    name = os.fspath(path)
+    try:
+        with open(name, encoding="utf-8") as fh:
+            data = json.load(fh)
+    except FileNotFoundError:
+        raise ValueError(f"no vehicle calibration at {name!r}; run `python bench/flight_study.py calibrate`") from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise ValueError(f"vehicle calibration {name!r} is not readable JSON: {exc}") from None
+    if not isinstance(data, dict) or data.get("format") != CALIBRATION_FORMAT or data.get("version") != CALIBRATION_VERSION:
+        raise ValueError(f"{name!r} is not a {CALIBRATION_FORMAT} version {CALIBRATION_VERSION} file")
+    try:
+        model = VehicleModel.from_dict(data["vehicle"])
+        coefficients = VehicleCoefficients(**data["coefficients"])
+    except (KeyError, TypeError, ValueError) as exc:
+        raise ValueError(f"vehicle calibration {name!r} is corrupt: {exc}") from None
+    if vehicle is not None and model != vehicle:
+        differ = sorted(k for k, v in vehicle.as_dict().items() if model.as_dict().get(k) != v)
+        raise ValueError(f"vehicle calibration {name!r} was fitted for another vehicle (differs in {differ}); "
+                         f"recalibrate with `python bench/flight_study.py calibrate`")
+    return Calibration(model, coefficients, dict(data.get("provenance", {})))
+
+
+@dataclass(frozen=True)
+class VehicleChallenge:
+    """The vehicle-aware challenge on a grid: what :func:`windplan.planning.plan_flight` takes.
+
+    Attributes
+    ----------
+    cost
+        ``(nx, ny, nz)`` [s] (m s of integrated error per metre of path), ``+inf`` in buildings.
+    variation
+        ``(3, nx, ny, nz)`` [m s]: the per-edge term's field ``V``; a step costs ``|V(v) - V(u)|``.
+    terms
+        The parts of ``cost`` per metre [s]: ``time``, ``gust``, ``contact``; and ``disturbance``
+        ``(3, nx, ny, nz)`` [m/s^2], the smoothed ``a(u)``.
+    """
+
+    cost: np.ndarray
+    variation: np.ndarray
+    terms: dict[str, np.ndarray]
+
+
+def _smooth_over_fluid(field_: np.ndarray, fluid: np.ndarray, sigma_cells: float) -> np.ndarray:
+    """Gaussian smoothing that averages fluid cells only (normalised convolution): buildings'
+    zero velocity must not leak into the air next to them."""
+    if sigma_cells <= 0:
+        return field_.copy()
+    w = ndimage.gaussian_filter(fluid.astype(np.float64), sigma_cells, mode="nearest")
+    s = ndimage.gaussian_filter(np.where(fluid, field_, 0.0), sigma_cells, mode="nearest")
+    return np.where(w > 1e-9, s / np.maximum(w, 1e-9), 0.0)
+
+
+def vehicle_challenge(
+    velocity: np.ndarray,
+    k: np.ndarray,
+    occupancy: np.ndarray,
+    dx: float,
+    vehicle: VehicleModel,
+    coefficients: VehicleCoefficients,
+    speed: float,
+) -> VehicleChallenge:
+    """The vehicle-aware challenge of a mean wind (see the module docstring).
+
+    Parameters
+    ----------
+    velocity
+        Time-averaged wind ``(3, nx, ny, nz)`` [m/s] (zeros for a flow-naive plan).
+    k
+        TKE ``(nx, ny, nz)`` [m^2/s^2].
+    occupancy
+        Boolean ``(nx, ny, nz)``, True in buildings.
+    dx
+        Grid spacing [m].
+    vehicle, coefficients
+        The vehicle model and the calibrated coefficients.
+    speed
+        Cruise speed [m/s] of the plans (the planner's ``v_max``): converts time to path length.
+        The floor is the grid's lower face (:mod:`windplan.conventions`).
+
+    Raises
+    ------
+    ValueError
+        Bad shapes, NaN in the wind, or a speed that is not a positive number (one line each).
+    """
+    from windplan.challenge.metric import _check_inputs  # one set of input checks for both challenges
+
+    u, kk, occ = _check_inputs(velocity, k, occupancy, dx)
+    v = _positive("vehicle challenge", "speed", speed)
+    fluid = ~occ
+    dx = float(dx)
+    c = coefficients
+
+    sigma_cells = c.smoothing * v * vehicle.loop_spread_s() / dx
+    raw = vehicle.disturbance(u)
+    smooth = np.stack([_smooth_over_fluid(raw[i], fluid, float(sigma_cells[i])) for i in range(3)])
+    variation = c.wind_change * vehicle.error_per_change()[:, None, None, None] * smooth
+
+    sdf = signed_distance(occ, dx).astype(np.float64)
+    height = np.broadcast_to(((np.arange(occ.shape[2]) + 0.5) * dx)[None, None, :], occ.shape)
+    tau = eddy_time_scale(mixing_length(height, sdf, dx, ESCUDIER_CAP * occ.shape[2] * dx),
+                          np.linalg.norm(u, axis=0), kk)
+    sigma_u = np.sqrt(2.0 * np.maximum(kk, 0.0) / 3.0)
+    gust = c.gust * np.linalg.norm(vehicle.gust_gain(tau), axis=0) * sigma_u / v
+
+    clearance = np.maximum(np.minimum(sdf - vehicle.radius_m, height - vehicle.foot_m), 0.0)
+    contact = c.contact_weight_m_s * np.exp(-0.5 * (clearance / c.contact_width_m) ** 2) / v
+    time = np.full(occ.shape, c.time_weight_m / v)
+
+    cost = time + gust + contact
+    cost[occ] = np.inf
+    return VehicleChallenge(cost=cost, variation=variation,
+                            terms={"time": time, "gust": gust, "contact": contact, "disturbance": smooth})

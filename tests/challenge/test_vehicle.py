@@ -1,0 +1,193 @@
+"""The vehicle-aware challenge: its vehicle model against rotorpy, its loop physics, its fields and its files."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+from scipy import signal
+
+from windplan.challenge.vehicle import (
+    Calibration,
+    VehicleCoefficients,
+    VehicleModel,
+    check_challenge_name,
+    load_calibration,
+    vehicle_challenge,
+)
+from windplan.planning import path_cost
+
+CONF = Path(__file__).resolve().parents[2] / "conf"
+
+
+def test_the_default_vehicle_is_what_the_simulator_flies():
+    rotorpy = pytest.importorskip("rotorpy")  # noqa: F841
+    from rotorpy.controllers.quadrotor_control import SE3Control
+    from rotorpy.vehicles import crazyflie_params, crazyfliebrushless_params
+
+    from windplan.flight.sim import DEFAULT_FOOT_M, DEFAULT_KI, DEFAULT_VEHICLE_RADIUS_M
+
+    params = crazyfliebrushless_params.quad_params
+    control = SE3Control(params)
+    expected = VehicleModel.from_rotorpy(params, "crazyflie_brushless", kp=tuple(control.kp_pos),
+                                         kd=tuple(control.kd_pos), ki=DEFAULT_KI, radius_m=DEFAULT_VEHICLE_RADIUS_M,
+                                         foot_m=DEFAULT_FOOT_M)
+    assert VehicleModel() == expected
+    assert VehicleModel.from_dict(yaml.safe_load((CONF / "vehicle" / "crazyflie_brushless.yaml").read_text())) == expected
+    other = VehicleModel.from_dict(yaml.safe_load((CONF / "vehicle" / "crazyflie_2.yaml").read_text()))
+    cf2 = crazyflie_params.quad_params
+    assert (other.mass_kg, other.thrust_coefficient, other.rotor_drag, other.inflow_drag, other.translational_lift) == (
+        cf2["mass"], cf2["k_eta"], cf2["k_d"], cf2["k_z"], cf2["k_h"])
+
+
+def test_drag_and_lift_rates_are_rotorpy_s_wrench_at_hover():
+    pytest.importorskip("rotorpy")
+    from rotorpy.vehicles.crazyfliebrushless_params import quad_params
+    from rotorpy.vehicles.multirotor import Multirotor
+
+    m = VehicleModel()
+    vehicle = Multirotor(quad_params, aero=True)
+    omega = np.full(4, m.hover_rotor_speed)
+    thrust = m.mass_kg * 9.81
+    for airspeed, expected in (((-1.0, 0.0, 0.0), (m.drag_rate[0], 0.0, m.lift_rate)),
+                               ((0.0, 0.0, -1.0), (0.0, 0.0, m.drag_rate[2])),
+                               ((-3.0, -4.0, 0.0), (3 * m.drag_rate[0], 4 * m.drag_rate[1], 25 * m.lift_rate))):
+        force, _ = vehicle.compute_body_wrench(np.zeros(3), omega, np.asarray(airspeed))  # wind = -airspeed at rest
+        np.testing.assert_allclose((force - [0, 0, thrust]) / m.mass_kg, expected, rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(m.disturbance(-np.asarray(airspeed)), expected, rtol=1e-9, atol=1e-12)
+
+
+def test_a_disturbance_step_costs_its_size_over_ki_and_the_kernel_spread_is_its_std():
+    m = VehicleModel()
+    t = np.linspace(0.0, 40.0, 40001)
+    for axis, poly in enumerate(m.loop_polynomials()):
+        closed = signal.lti([1.0, 0.0], poly)  # e = s a / P(s)
+        _, e, _ = signal.lsim(closed, np.where(t > 1.0, 2.0, 0.0), t)  # a step of 2 m/s^2
+        assert np.trapezoid(e, t) == pytest.approx(2.0 * m.error_per_change()[axis], rel=1e-3)
+        _, k = signal.impulse(signal.lti([1.0], poly), T=t)
+        mean = np.trapezoid(t * k, t) / np.trapezoid(k, t)
+        var = np.trapezoid((t - mean) ** 2 * k, t) / np.trapezoid(k, t)
+        assert math.sqrt(var) == pytest.approx(m.loop_spread_s()[axis], rel=1e-3)
+
+
+def test_the_gust_gain_is_the_rms_error_of_simulated_ou_gusts():
+    m = VehicleModel()
+    rng = np.random.default_rng(5)
+    dt, n, tau = 0.002, 400_000, 0.2
+    a = math.exp(-dt / tau)
+    noise = rng.standard_normal(n) * math.sqrt(1 - a * a)
+    z = signal.lfilter([1.0], [1.0, -a], noise)  # unit-variance OU gusts [m/s]
+    t = np.arange(n) * dt
+    poly = m.loop_polynomials()[0]
+    _, e, _ = signal.lsim(signal.lti([m.drag_rate[0], 0.0], poly), z, t)
+    assert np.std(e[n // 10:]) == pytest.approx(float(m.gust_gain(np.array(tau))[0]), rel=0.05)
+
+
+def _uniform_case(shape=(20, 8, 8), wind=(4.0, 0.0, 0.0)):
+    occ = np.zeros(shape, bool)
+    occ[8:11, :3, :4] = True
+    u = np.zeros((3, *shape))
+    u[:, ~occ] = np.asarray(wind)[:, None]
+    return u, np.zeros(shape), occ
+
+
+def test_a_uniform_wind_costs_nothing_but_time_and_walls_do_not_leak_into_the_air():
+    u, k, occ = _uniform_case()
+    m = VehicleModel()
+    vc = vehicle_challenge(u, k, occ, 0.125, m, VehicleCoefficients(time_weight_m=0.1), 0.5)
+    fluid = ~occ
+    assert np.isinf(vc.cost[occ]).all() and np.allclose(vc.cost[fluid], 0.1 / 0.5)  # no gusts, no contact weight
+    # normalised smoothing: the disturbance beside the block is the free stream's, not pulled to the block's zero
+    expected = np.broadcast_to(m.disturbance(np.array([4.0, 0, 0])), (int(fluid.sum()), 3))
+    np.testing.assert_allclose(vc.terms["disturbance"][:, fluid].T, expected, atol=1e-9)
+    assert np.ptp(vc.variation[:, fluid], axis=1).max() < 1e-9
+
+
+def test_a_wind_step_costs_beta_times_the_disturbance_change_over_ki_along_a_path():
+    shape = (40, 4, 4)
+    occ = np.zeros(shape, bool)
+    u = np.zeros((3, *shape))
+    u[0, 20:] = 3.0  # a 3 m/s step along x half-way: drag D_h 3 m/s along x, lift L (3 m/s)^2 up
+    m = VehicleModel()
+    jump_x, jump_z = m.drag_rate[0] * 3.0 / m.ki[0], m.lift_rate * 9.0 / m.ki[2]
+    cells = np.array([[i, 2, 2] for i in range(40)])
+    for beta in (1.0, 0.4):
+        for smoothing in (0.0, 1.0):
+            c = VehicleCoefficients(wind_change=beta, smoothing=smoothing, time_weight_m=0.05)
+            vc = vehicle_challenge(u, np.zeros(shape), occ, 0.125, m, c, 0.5)
+            jump = path_cost(vc.cost, cells, dx=0.125, variation=vc.variation) - path_cost(vc.cost, cells, dx=0.125)
+            if smoothing == 0:  # one step between two cells
+                assert jump == pytest.approx(beta * math.hypot(jump_x, jump_z), rel=1e-9)
+            else:  # spread over a few cells, the two components on their own loop time scales
+                assert beta * math.hypot(jump_x, jump_z) - 1e-9 <= jump <= beta * (jump_x + jump_z)
+                assert np.count_nonzero(np.abs(np.diff(vc.variation[0, :, 2, 2])) > 1e-6) > 4
+
+
+def test_gusts_and_contact_add_cost_where_they_should():
+    u, _, occ = _uniform_case()
+    k = np.full(occ.shape, 0.5)
+    m = VehicleModel()
+    c = VehicleCoefficients(time_weight_m=0.1, gust=1.0, contact_weight_m_s=1.0, contact_width_m=0.1)
+    vc = vehicle_challenge(u, k, occ, 0.125, m, c, 0.5)
+    assert (vc.terms["gust"][~occ] > 0).all()
+    near, far = vc.terms["contact"][7, 4, 2], vc.terms["contact"][18, 6, 5]  # beside the block / away from it
+    assert near > 100 * far > 0
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        ({"mass_kg": 0.0}, "mass_kg must be a finite number > 0"),
+        ({"mass_kg": -0.03}, "mass_kg must be a finite number > 0"),
+        ({"rotor_drag": 0.0}, "rotor_drag must be a finite number > 0"),
+        ({"inflow_drag": -1e-6}, "inflow_drag must be a finite number >= 0"),
+        ({"ki": (4.0, 0.0, 8.0)}, r"ki \(the position loop's bandwidth\) must be three finite gains > 0"),
+        ({"kp": -1.0}, r"kp \(the position loop's bandwidth\)"),
+        ({"ki": (40.0, 40.0, 8.0)}, "position loop is unstable on x"),
+        ({"num_rotors": 0}, "num_rotors must be a whole number >= 1"),
+    ],
+)
+def test_a_bad_vehicle_is_a_clear_one_line_error(change, message):
+    with pytest.raises(ValueError, match=message) as info:
+        VehicleModel(**change)
+    assert "\n" not in str(info.value)
+
+
+def test_bad_coefficients_names_and_unknown_vehicle_keys():
+    with pytest.raises(ValueError, match="time_weight_m must be a finite number > 0"):
+        VehicleCoefficients(time_weight_m=0.0)
+    with pytest.raises(ValueError, match="wind_change must be a finite number >= 0"):
+        VehicleCoefficients(wind_change=-1.0)
+    with pytest.raises(ValueError, match=r"unknown challenge 'tke'; choose one of \['paper', 'vehicle'\]"):
+        check_challenge_name("tke")
+    with pytest.raises(ValueError, match=r"unknown vehicle parameters \['wingspan'\]"):
+        VehicleModel.from_dict({"wingspan": 1.0})
+    u, k, occ = _uniform_case()
+    with pytest.raises(ValueError, match="speed must be a finite number > 0"):
+        vehicle_challenge(u, k, occ, 0.125, VehicleModel(), VehicleCoefficients(), 0.0)
+
+
+def test_calibration_files_round_trip_and_refuse_another_vehicle(tmp_path):
+    cal = Calibration(VehicleModel(), VehicleCoefficients(wind_change=0.6, time_weight_m=0.08), {"scenes": ["a"]})
+    cal.save(tmp_path / "c.json")
+    back = load_calibration(tmp_path / "c.json", VehicleModel())
+    assert back == cal and [p.name for p in tmp_path.iterdir()] == ["c.json"]
+    with pytest.raises(ValueError, match=r"fitted for another vehicle \(differs in \['mass_kg'\]\)"):
+        load_calibration(tmp_path / "c.json", VehicleModel(mass_kg=0.05))
+    with pytest.raises(ValueError, match="no vehicle calibration at .*flight_study.py calibrate"):
+        load_calibration(tmp_path / "missing.json")
+    (tmp_path / "bad.json").write_text("{")
+    with pytest.raises(ValueError, match="not readable JSON"):
+        load_calibration(tmp_path / "bad.json")
+    (tmp_path / "other.json").write_text('{"format": "windplan.plan", "version": 1}')
+    with pytest.raises(ValueError, match="is not a windplan.vehicle-calibration version 1 file"):
+        load_calibration(tmp_path / "other.json")
+
+
+def test_the_shipped_calibration_is_for_the_default_vehicle():
+    root = Path(__file__).resolve().parents[2]
+    cal = load_calibration(root / "data" / "calibration" / "crazyflie_brushless.json", VehicleModel())
+    assert cal.provenance
