@@ -41,7 +41,7 @@ def wind_logs(scenario1_flow, short_plan):
 
 def test_still_air_tracks_the_plan(still_log, short_plan):
     log = still_log
-    traj = short_plan.trajectory
+    traj = short_plan.reference  # the Poly4D pieces, as a Crazyflie flies them
     np.testing.assert_allclose(log.t, log_clock(traj.duration, 100.0))
     np.testing.assert_allclose(log.target, traj.position(log.t))
     d = _displacement(log)
@@ -139,7 +139,7 @@ def test_tracking_lost_lands_on_the_floor_and_keeps_the_log(scenario1_flow, shor
     np.testing.assert_allclose(log.position[-1, :2], start[:2], atol=0.02)
     assert log.position[-1, 2] < 0.035
     assert log.t[-1] == pytest.approx(log.events[-1]["t"]) and log.t[-1] > 0.4 + 0.5 + 0.75
-    np.testing.assert_allclose(log.target, short_plan.trajectory.position(log.t))
+    np.testing.assert_allclose(log.target, short_plan.reference.position(log.t))
     log.save(tmp_path / "lost.npz")
     back = load_flight_log(tmp_path / "lost.npz")
     np.testing.assert_array_equal(back.position, log.position)

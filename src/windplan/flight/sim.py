@@ -52,6 +52,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from windplan.flight.backend import log_clock, resample, resample_attitude
+from windplan.flight.dynamics import rotation_matrix
 from windplan.flight.errors import FlightError
 from windplan.flight.geofence import Geofence
 from windplan.flight.log import FlightLog
@@ -77,6 +78,8 @@ LANDING_GRACE_S = 5.0
 #: Rim samples are this close [m] to the circle between them (the chord's sag), so that a rim
 #: point turning with the vehicle cannot fake a new touch within the hysteresis.
 RIM_SAG_M = 0.001
+#: Vehicle dynamics engines: rotorpy's own code, or the same equations compiled (windplan.flight.dynamics).
+ENGINES = ("rotorpy", "compiled")
 #: The fail-safe descent accelerates to its speed at this rate [m/s^2] (the planner's default a_max).
 LANDING_ACCELERATION_M_S2 = 1.0
 
@@ -246,6 +249,11 @@ class SimBackend:
         Fault injection: tracking is lost at this trajectory time [s]; None (default) never.
     wind_source
         Free text naming the wind (file, scenario), stored in the log's metadata.
+    engine
+        ``"rotorpy"`` (default): rotorpy's ``Multirotor.step`` and ``SE3Control``;
+        ``"compiled"``: the same equations and RK45 step compiled with numba
+        (:mod:`windplan.flight.dynamics`, checked against rotorpy in the tests), for studies of
+        many flights.
     """
 
     name = "sim"
@@ -271,6 +279,7 @@ class SimBackend:
         landing_speed_m_s: float = 0.3,
         tracking_lost_at_s: float | None = None,
         wind_source: str = "cfd",
+        engine: str = "rotorpy",
     ) -> None:
         self.sim_rate_hz = _number("sim_rate_hz", sim_rate_hz, strict=True)
         self.log_rate_hz = _number("log_rate_hz", log_rate_hz, strict=True)
@@ -286,6 +295,9 @@ class SimBackend:
         self.landing_speed_m_s = _number("landing_speed_m_s", landing_speed_m_s, strict=True)
         self.tracking_lost_at_s = None if tracking_lost_at_s is None else _number("tracking_lost_at_s", tracking_lost_at_s)
         self.wind_source = str(wind_source)
+        if engine not in ENGINES:
+            raise FlightError(f"unknown sim engine {engine!r}; choose one of {list(ENGINES)}")
+        self.engine = str(engine)
         self.wind = CfdWind(fields, dx, origin, occupancy=occupancy, turbulence=turbulence,
                             length_scale_m=length_scale_m, max_length_scale_m=max_length_scale_m)
         self.dx, self.origin = _check_grid(dx, origin)
@@ -298,14 +310,19 @@ class SimBackend:
         hover = math.sqrt(params["mass"] * 9.81 / (params["num_rotors"] * params["k_eta"]))
         state = {"x": start.copy(), "v": np.zeros(3), "q": np.array([0.0, 0.0, 0.0, 1.0]), "w": np.zeros(3),
                  "wind": np.zeros(3), "rotor_speeds": np.full(params["num_rotors"], hover)}
+        se3 = self._rp["SE3Control"](params)
+        if self.engine == "compiled":
+            from windplan.flight.dynamics import CompiledMultirotor, CompiledSE3Control
+
+            return CompiledMultirotor(params), state, IntegralSE3Control(CompiledSE3Control(se3), self.position_ki,
+                                                                         self.integral_limit)
         # RK45 as rotorpy's default, started at the full step: rotorpy would pick the first step
         # by scipy's heuristic each step (two extra evaluations of the dynamics), which the error
         # control then takes back to the step anyway (bit-identical flights, 8 % less CPU measured)
         vehicle = self._rp["Multirotor"](params, initial_state=copy.deepcopy(state),
                                          control_abstraction="cmd_motor_speeds", aero=True,
                                          integrator_kwargs={"method": "RK45", "first_step": 1.0 / self.sim_rate_hz})
-        control = IntegralSE3Control(self._rp["SE3Control"](params), self.position_ki, self.integral_limit)
-        return vehicle, state, control
+        return vehicle, state, IntegralSE3Control(se3, self.position_ki, self.integral_limit)
 
     @staticmethod
     def _hover(vehicle: Any, state: dict[str, np.ndarray], wind: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -394,7 +411,7 @@ class SimBackend:
         while True:
             t = k * dt
             x = state["x"]
-            rot = Rotation.from_quat(state["q"]).as_matrix()
+            rot = rotation_matrix(np.asarray(state["q"], dtype=np.float64))
             state["wind"] = self.wind.update(t, x)
             rec_t.append(t)
             rec.append(np.concatenate([x, state["v"], state["q"], state["w"]]))
@@ -450,7 +467,7 @@ class SimBackend:
             "tracking_lost_at_s": self.tracking_lost_at_s, "landing_speed_m_s": self.landing_speed_m_s,
             "completed": completed, "failsafe": failsafe_kind, "failsafe_t": t_fs,
             "simulated_s": float(rec_t[-1] - rec_t[0]), "wall_s": wall,
-            "reference": "poly4d" if plan.poly4d else "spline",
+            "reference": "poly4d" if plan.poly4d else "spline", "engine": self.engine,
         }
         return FlightLog(t=t_log, position=position, velocity=velocity, attitude=attitude, angular_velocity=rates,
                          target=traj.position(t_log), events=events, meta=meta)

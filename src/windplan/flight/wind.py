@@ -35,6 +35,7 @@ import numpy as np
 
 from windplan.challenge.turbulence import ESCUDIER_CAP, KAPPA, MIN_ADVECTION_SPEED, eddy_time_scale, mixing_length
 from windplan.flight.errors import FlightError
+from windplan.geometry.interpolate import trilinear
 from windplan.geometry.sdf import signed_distance
 
 __all__ = ["ESCUDIER_CAP", "KAPPA", "MIN_ADVECTION_SPEED", "CfdWind", "check_fields", "check_occupancy"]
@@ -140,26 +141,12 @@ class CfdWind:
         sdf = signed_distance(occ, self.dx).astype(np.float64)
         # channels last, so that one gather per corner fetches u, v, w, k and the building distance
         self._grid = np.ascontiguousarray(np.concatenate([f, sdf[None]], axis=0).transpose(1, 2, 3, 0))
-        self._n = np.asarray(self.shape)
         self.reset(seed)
 
     # --- the fields at points -----------------------------------------------------------------
     def _interp(self, points: np.ndarray) -> np.ndarray:
         """``(n, 5)`` u, v, w, k, building distance at ``points`` ``(n, 3)`` [m] (clamped to the edge cells)."""
-        g = (points - self.origin) / self.dx - 0.5
-        g = np.clip(g, 0.0, self._n - 1)
-        i0 = np.minimum(np.floor(g).astype(np.intp), np.maximum(self._n - 2, 0))
-        f = g - i0
-        i1 = np.minimum(i0 + 1, self._n - 1)
-        out = np.zeros((len(points), self._grid.shape[-1]))
-        for cx in (0, 1):
-            ix, wx = (i1[:, 0], f[:, 0]) if cx else (i0[:, 0], 1.0 - f[:, 0])
-            for cy in (0, 1):
-                iy, wy = (i1[:, 1], f[:, 1]) if cy else (i0[:, 1], 1.0 - f[:, 1])
-                for cz in (0, 1):
-                    iz, wz = (i1[:, 2], f[:, 2]) if cz else (i0[:, 2], 1.0 - f[:, 2])
-                    out += (wx * wy * wz)[:, None] * self._grid[ix, iy, iz]
-        return out
+        return trilinear(self._grid, points, self.origin, self.dx)
 
     @staticmethod
     def _points(points: np.ndarray) -> tuple[np.ndarray, tuple[int, ...]]:

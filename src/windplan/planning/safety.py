@@ -5,8 +5,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy import ndimage
 
+from windplan.geometry.interpolate import trilinear
 from windplan.geometry.sdf import signed_distance
 from windplan.planning.errors import PlanningError
 
@@ -56,9 +56,7 @@ class ClearanceChecker:
 
     def distance(self, points: np.ndarray) -> np.ndarray:
         """Interpolated distance [m] of ``points`` ``(n, 3)`` to the nearest building face (< 0 inside)."""
-        p = np.atleast_2d(np.asarray(points, dtype=float))
-        coords = ((p - self.origin) / self.dx - 0.5).T
-        return ndimage.map_coordinates(self.sdf, coords, order=1, mode="nearest")
+        return trilinear(self.sdf, np.atleast_2d(np.asarray(points, dtype=float)), self.origin, self.dx)
 
     def safe(self, points: np.ndarray, margin: float = 0.0) -> np.ndarray:
         """Boolean ``(n,)``: which of ``points`` ``(n, 3)`` [m] are safe (see the class docstring).
@@ -90,7 +88,7 @@ class ClearanceChecker:
         distance holds the radius along the whole segment."""
         h = self.dx / 8 if step is None else float(step)
         length = float(np.linalg.norm(np.subtract(b, a)))
-        n = max(1, int(math.ceil(length / h)))
+        n = max(1, math.ceil(length / h))
         s = np.linspace(0.0, 1.0, n + 1)[:, None]
         pts = np.asarray(a) + s * (np.asarray(b) - np.asarray(a))
         return bool(self.safe(pts, self.sampling_margin(length / n)).all())
