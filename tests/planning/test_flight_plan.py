@@ -1,3 +1,4 @@
+import itertools
 import json
 
 import numpy as np
@@ -51,9 +52,9 @@ def test_shortcut_never_crosses_buildings_and_bounds_cost(tower_scene, make_fiel
             assert len(wp) < len(res.points)
             np.testing.assert_array_equal(wp[0], res.points[0])
             np.testing.assert_array_equal(wp[-1], res.points[-1])
-            kw = dict(dx=dx, origin=tuple(origin))
+            kw = {"dx": dx, "origin": tuple(origin)}
             assert polyline_cost(cost, wp, **kw) <= (1 + tol) * polyline_cost(cost, res.points, **kw) + 1e-9
-            for a, b in zip(wp[:-1], wp[1:]):
+            for a, b in itertools.pairwise(wp):
                 pts = dense_samples(a, b, dx / 50)
                 idx = np.floor((pts - origin) / dx).astype(int)
                 assert not occ[tuple(idx.T)].any(), "a shortcut enters a building"
@@ -61,7 +62,7 @@ def test_shortcut_never_crosses_buildings_and_bounds_cost(tower_scene, make_fiel
 
 
 def test_trajectory_limits_clearance_and_ends(tower_plan):
-    plan, cost, occ, dx, origin = tower_plan
+    plan, _cost, occ, dx, origin = tower_plan
     traj = plan.trajectory
     t = np.linspace(0, traj.duration, 20000)
     assert np.linalg.norm(traj.velocity(t), axis=1).max() <= 0.8 * (1 + 1e-6)
@@ -103,6 +104,22 @@ def test_midpoint_insertion_fixes_overshoot():
         fit_trajectory(wp, v_max=0.0, a_max=1.0)
 
 
+def test_the_trajectory_stays_inside_its_bounding_box():
+    """Waypoints along the box's edges with sharp turns: the spline overshoots out of the box until
+    midpoints are inserted (a geofence is built from the corridor, so this decides whether it flies)."""
+    checker = ClearanceChecker(np.zeros((40, 24, 24), bool), 0.125)
+    box = Box((0.5, 0.5, 0.3), (3.5, 2.5, 2.6))
+    wp = np.array([[0.6, 0.5, 0.4], [3.5, 0.5, 0.4], [3.5, 2.5, 0.4], [0.6, 2.5, 2.6]])
+    t = np.linspace(0.0, 1.0, 4001)
+    loose = fit_trajectory(wp, v_max=0.5, a_max=1.0, checker=checker)
+    assert not box.contains(loose.position(t * loose.duration)).all()
+    tight = fit_trajectory(wp, v_max=0.5, a_max=1.0, checker=checker, bounds=box)
+    grown = Box(tuple(np.subtract(box.lo, 0.125 / 8)), tuple(np.add(box.hi, 0.125 / 8)))
+    assert grown.contains(tight.position(t * tight.duration)).all() and len(tight.waypoints) > len(wp)
+    with pytest.raises(PlanningError, match="itself unsafe"):
+        fit_trajectory(wp + [0.0, -0.1, 0.0], v_max=0.5, a_max=1.0, checker=checker, bounds=box)
+
+
 def test_poly4d_reproduces_trajectory(tower_plan):
     plan, *_ = tower_plan
     traj = plan.trajectory
@@ -133,7 +150,7 @@ def test_poly4d_memory_limits(tower_plan):
 
 
 def test_plan_costs_and_json_round_trip(tower_plan, tmp_path):
-    plan, cost, occ, dx, origin = tower_plan
+    plan, cost, _occ, dx, origin = tower_plan
     assert plan.costs["grid_path"] == pytest.approx(plan.costs["grid_path_on_cost"], rel=1e-12)
     assert plan.costs["waypoints"] <= (1 + 0.05) * polyline_cost(cost, np.vstack([plan.start, (plan.cells[1:-1] + 0.5) * dx + origin, plan.goal]), dx=dx, origin=tuple(origin)) + 1e-9
     path = tmp_path / "plan.json"

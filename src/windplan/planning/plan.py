@@ -228,7 +228,8 @@ def plan_flight(
     clearance_m
         Clearance radius [m] from buildings and the floor: the search avoids cells whose
         centre is closer than ``clearance_m + dx / 2``, and waypoints and trajectory samples
-        keep ``clearance_m`` (see :class:`~windplan.planning.safety.ClearanceChecker`).
+        keep ``clearance_m`` (see :class:`~windplan.planning.safety.ClearanceChecker`); the
+        trajectory also stays inside the ``corridor`` (within ``dx / 8``: a geofence is built from it).
     v_max, a_max
         Speed [m/s] and acceleration [m/s^2] limits of the trajectory.
     shortcut_tol
@@ -256,7 +257,7 @@ def plan_flight(
     res: PathResult = find_path(search_cost, p0, p1, dx=dx, origin=origin, corridor=corridor, variation=variation)
     dense = np.vstack([p0, res.points[1:-1], p1]) if len(res.points) > 1 else np.vstack([p0, p1])
     waypoints = shortcut(dense, checker, cost, rel_tol=shortcut_tol, variation=variation)
-    traj = fit_trajectory(waypoints, v_max=v_max, a_max=a_max, checker=checker)
+    traj = fit_trajectory(waypoints, v_max=v_max, a_max=a_max, checker=checker, bounds=corridor)
     kw = {"dx": dx, "origin": origin, "variation": variation}
     _, pos = traj.sample(max(traj.duration / 4000, dx / (8 * v_max)))
     costs = {

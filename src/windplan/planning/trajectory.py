@@ -14,7 +14,9 @@ Construction (:func:`fit_trajectory`):
    the safety check below is unaffected.
 4. Safety: positions are sampled about ``dx / 8`` apart and checked with a
    :class:`~windplan.planning.safety.ClearanceChecker` (radius plus its sampling margin for
-   the largest sample spacing, so the clearance holds between samples too). Where a sample fails, the midpoint of
+   the largest sample spacing, so the clearance holds between samples too) and, when given,
+   against a bounding box (the corridor: a flight's geofence is built from it, and an
+   interpolating spline overshoots its waypoints). Where a sample fails, the midpoint of
    that piece's waypoint segment is inserted and the spline refitted; repeated until every
    sample passes (interpolating splines overshoot between far-apart waypoints; more
    waypoints pull the curve onto the safe polyline) or ``max_rounds`` is reached.
@@ -28,6 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.interpolate import BSpline, make_interp_spline
 
+from windplan.geometry.scene import Box
 from windplan.planning.errors import PlanningError
 from windplan.planning.safety import ClearanceChecker
 
@@ -101,7 +104,7 @@ class Trajectory:
         """Times ``(n,)`` [s] every ``dt`` (plus the end) and positions ``(n, 3)`` [m]."""
         if not dt > 0:
             raise PlanningError(f"dt must be > 0 s, got {dt!r}")
-        n = max(1, int(math.ceil(self.duration / dt)))
+        n = max(1, math.ceil(self.duration / dt))
         t = np.linspace(0.0, self.duration, n + 1)
         return t, self.position(t)
 
@@ -147,9 +150,15 @@ def _dedupe(waypoints: np.ndarray) -> np.ndarray:
     return waypoints[keep]
 
 
+def _inside(box: Box, points: np.ndarray, slack: float) -> np.ndarray:
+    """``box.contains`` for the box grown by ``slack`` [m]: a spline through waypoints on a face rings
+    around it by a little, which a geofence (the corridor grown by decimetres) does not mind."""
+    return np.all((points >= np.asarray(box.lo) - slack) & (points <= np.asarray(box.hi) + slack), axis=-1)
+
+
 def limits_report(traj: Trajectory, dt: float) -> tuple[float, float]:
     """Largest sampled speed [m/s] and acceleration magnitude [m/s^2] at samples every ``dt`` [s]."""
-    n = max(2, int(math.ceil(traj.duration / dt)) + 1)
+    n = max(2, math.ceil(traj.duration / dt) + 1)
     t = np.linspace(0.0, traj.duration, n)
     v = np.linalg.norm(traj.velocity(t), axis=1).max()
     a = np.linalg.norm(traj.acceleration(t), axis=1).max()
@@ -163,6 +172,7 @@ def fit_trajectory(
     a_max: float,
     checker: ClearanceChecker | None = None,
     max_rounds: int = 12,
+    bounds: Box | None = None,
 ) -> Trajectory:
     """Fit a safe, limit-respecting quintic spline trajectory through ``waypoints`` (see module doc).
 
@@ -178,6 +188,9 @@ def fit_trajectory(
         Safety check of sampled positions; ``None`` skips it (limits are still enforced).
     max_rounds
         Rounds of midpoint insertion before giving up.
+    bounds
+        Box [m] the waypoints must lie in and every sample stay within ``checker.dx / 8`` of
+        (used with ``checker``).
 
     Returns
     -------
@@ -200,6 +213,8 @@ def fit_trajectory(
         raise PlanningError("a trajectory needs at least two distinct waypoints")
     if checker is not None:
         bad = ~checker.safe(wp)
+        if bounds is not None:
+            bad |= ~_inside(bounds, wp, 0.0)
         if bad.any():
             raise PlanningError(f"waypoint {int(np.argmax(bad))} at {tuple(wp[bad][0])} is itself unsafe")
     for _ in range(max_rounds + 1):
@@ -216,11 +231,13 @@ def fit_trajectory(
         if checker is None:
             return traj
         v_peak = max(limits_report(traj, traj.duration / 200)[0], 1e-9)
-        n = max(2, int(math.ceil(traj.duration * v_peak / (checker.dx / 8))) + 1)
+        n = max(2, math.ceil(traj.duration * v_peak / (checker.dx / 8)) + 1)
         t = np.linspace(0.0, traj.duration, n)
         pos = traj.position(t)
         spacing = float(np.linalg.norm(np.diff(pos, axis=0), axis=1).max())
         bad = ~checker.safe(pos, checker.sampling_margin(spacing))
+        if bounds is not None:
+            bad |= ~_inside(bounds, pos, checker.dx / 8)
         if not bad.any():
             return traj
         pieces = np.unique(np.clip(np.searchsorted(traj.times, t[bad], side="right") - 1, 0, len(wp) - 2))
