@@ -123,6 +123,8 @@ def test_bad_options_raise():
         LbmpySolver(outlet="none")
     with pytest.raises(CfdError, match="smagorinsky"):
         LbmpySolver(smagorinsky=-0.1)
+    with pytest.raises(CfdError, match="boundary_kernels"):
+        LbmpySolver(boundary_kernels="lists")
 
 
 def test_factory(solver):
@@ -165,7 +167,7 @@ def test_solving_keeps_the_callers_log_level():
         "make_solver('lbmpy', threads=1).solve(Scene(occ, 4.0), Inflow(3.0), Schedule(50, 25, 5, check_every=25))\n"
         "print(logging.getLogger().level)\n"
     )
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300, check=False)
     assert out.returncode == 0, out.stderr[-2000:]
     assert out.stdout.strip().splitlines()[-1] == str(20)
 
@@ -232,3 +234,65 @@ def test_sampled_steps_match_a_float64_numpy_accumulation(solver, box_scene):
         assert np.abs(mean - ref_mean)[fluid].max() < 1e-6 * scale_u
         assert np.abs(k - ref_k)[fluid].max() < 2e-6 * ref_k[fluid].max()
     assert ref_k[fluid].max() > 1e-4 * scale_u**2  # the box wake is unsteady: k is tested on real fluctuations
+
+
+
+def _boundary_scene(buffer_cells: int | None) -> Scene:
+    """Buildings at the periodic seam, against the top, and (without a sponge) against the outlet plane."""
+    occ = np.zeros((40, 16, 14), dtype=bool)
+    occ[10:14, 6:10, :6] = True
+    occ[20:23, 0:3, :9] = True
+    occ[20:23, 14:16, :4] = True
+    occ[25:27, 8:10, :] = True
+    if buffer_cells == 0:
+        occ[38:40, 5:8, :5] = True
+    return Scene(occ, dx=4.0)
+
+
+_BOUNDARY_CASES = [pytest.param(sides, outlet, marks=() if (sides, outlet) == ("periodic", "fixed_density")
+                                else pytest.mark.slow)
+                   for sides in ("periodic", "free_slip") for outlet in ("fixed_density", "extrapolation")]
+
+
+@pytest.mark.parametrize(("sides", "outlet"), _BOUNDARY_CASES)
+@pytest.mark.parametrize("buffer_cells", [None, 0])
+def test_fused_boundaries_match_the_index_list_kernels(sides, outlet, buffer_cells):
+    """The plane kernels (floor, top, fixed-density outlet) and the five-population periodic copy give lbmpy's flow.
+
+    Against ``boundary_kernels="index"`` (every boundary from lbmpy's index lists, all 19
+    populations copied across the seam) after 60 steps of an unsteady box wake on the same vector
+    target: the extrapolation cases are bitwise equal; the fixed-density outlet sums its velocity
+    in another order, so there the fluid populations agree to fp32 round-off (measured 4e-8 of
+    populations up to 1.5e-2; a wrong link gave 1e-3).
+    """
+    from windplan.cfd.lbmpy_engine import LbmpySolver, _resolve_vectorize
+
+    scene = _boundary_scene(buffer_cells)
+    fluid = ~scene.occupancy
+    vectorize = _resolve_vectorize("auto")  # one target for both, whatever nx
+    pdfs = {}
+    for mode in ("index", "fused"):
+        solver = LbmpySolver(threads=1, sides=sides, outlet=outlet, buffer_cells=buffer_cells, vectorize=vectorize,
+                             boundary_kernels=mode)
+        sim = solver.prepare(scene, Inflow(5.0), seed=3)
+        sim.run(60)
+        pdfs[mode] = sim.pdfs[1:-1, 1:-1, 1:-1][fluid]
+    ref, new = pdfs["index"], pdfs["fused"]
+    scale = np.abs(ref).max()
+    assert np.isfinite(ref).all() and scale > 1e-3
+    if outlet == "extrapolation":
+        assert np.array_equal(new, ref)
+    else:
+        assert np.abs(new - ref).max() < 2e-5 * scale
+
+
+def test_auto_vectorisation_avoids_a_scalar_remainder(monkeypatch):
+    """On AVX-512 CPUs ``auto`` takes AVX2 where 8 but not 16 cells divide nx (the 40-cell tunnel grids)."""
+    from windplan.cfd import lbmpy_engine
+
+    monkeypatch.setattr(lbmpy_engine, "_cpu_flags", lambda: {"avx512f", "avx2", "fma"})
+    assert [lbmpy_engine._resolve_vectorize("auto", nx) for nx in (40, 64, 256, 44, None)] == \
+        ["avx", "avx512", "avx512", "avx512", "avx512"]
+    assert lbmpy_engine._resolve_vectorize("avx512", 40) == "avx512"
+    monkeypatch.setattr(lbmpy_engine, "_cpu_flags", lambda: {"avx2", "fma"})
+    assert lbmpy_engine._resolve_vectorize("auto", 64) == "avx"

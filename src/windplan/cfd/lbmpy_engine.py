@@ -18,6 +18,12 @@ Lattice and boundaries (model frame, wind along +x)
       physical value to ``sponge_tau`` (1.0 by default), damping eddies before they reach the
       pressure outlet. Buildings may not reach into the sponge.
 
+The floor, the top and the fixed-density outlet each run as one kernel over their plane (every
+fluid cell there has the same five links); buildings, the inlet and the other options use lbmpy's
+index-list boundary kernels, and ``boundary_kernels="index"`` runs every boundary that way, the
+reference the plane kernels are tested against. At the campaign grids this, and AVX2 lanes
+where 8 but not 16 cells divide nx, made a step 1.4-2x faster (``bench/lbm.py``).
+
 Kernels do not depend on the grid size or geometry (field shapes are run-time arguments and
 boundaries are index lists), so one compilation serves every scene. They are cached on disk
 by pystencils (``$PYSTENCILS_CACHE_DIR/cpujit`` or ``~/.cache/pystencils/cpujit``); the module
@@ -41,9 +47,10 @@ import logging
 import os
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
@@ -65,6 +72,7 @@ from windplan.geometry.scene import Scene
 SIDES: tuple[str, ...] = ("periodic", "free_slip")
 OUTLETS: tuple[str, ...] = ("fixed_density", "extrapolation")
 VECTORIZE: tuple[str, ...] = ("auto", "avx512", "avx", "none")
+BOUNDARY_KERNELS: tuple[str, ...] = ("fused", "index")
 
 # Cell flags of the padded grid.
 _FLUID, _WALL, _INLET, _OUTLET, _TOP, _SOUTH, _NORTH = range(7)
@@ -82,14 +90,22 @@ def _cpu_flags() -> set[str]:
     return set()
 
 
-def _resolve_vectorize(choice: str) -> str:
-    """``avx512``, ``avx`` or ``none`` for this CPU; explicit choices are honoured as given."""
+def _resolve_vectorize(choice: str, nx: int | None = None) -> str:
+    """``avx512``, ``avx`` or ``none`` for this CPU and ``nx`` cells along x; explicit choices are honoured as given.
+
+    The vectorised x loop runs its last ``nx % lanes`` cells scalar, and a scalar Smagorinsky
+    cell costs many vector ones: at 40 cells (the tunnel grids) AVX-512's 16 lanes left 8 cells
+    scalar and the stream-collide kernel ran about twice as long as AVX2's 8 lanes, which
+    divide 40 (``bench/lbm.py``). So ``auto`` takes AVX-512 where 16 divides ``nx`` (or ``nx``
+    is unknown), else AVX2 where 8 divides it, else AVX-512 again.
+    """
     if choice != "auto":
         return choice
     flags = _cpu_flags()
+    avx2 = {"avx2", "fma"} <= flags
     if "avx512f" in flags:
-        return "avx512"
-    if {"avx2", "fma"} <= flags:
+        return "avx" if nx is not None and nx % 16 and not nx % 8 and avx2 else "avx512"
+    if avx2:
         return "avx"
     return "none"
 
@@ -142,6 +158,7 @@ class _Kernels:
     moments: Callable[..., None]
     accumulate: Callable[..., None]     # velocity field -> fp64 sums of u and u.u
     boundaries: dict[str, tuple[Callable[..., None], np.dtype]]
+    planes: dict[str, Callable[..., None]]  # whole-plane boundary kernels: "floor", "top", "outlet" (fixed density)
     stencil: np.ndarray  # (19, 3) int
     weights: np.ndarray  # (19,) float64
     vectorize: str
@@ -163,6 +180,56 @@ def _inlet_velocity_callback(boundary_data: Any, **_: Any) -> None:
     raise RuntimeError("windplan fills the inlet link velocities itself; lbmpy's boundary handling is not used")
 
 
+def _plane_boundaries(src: Any, fluid: Any, stencil: Any, weights: Any, outlet: str,
+                      vector: bool) -> dict[str, tuple[Any, Any, bool]]:
+    """Boundaries that cover a whole plane of the padded grid, as pystencils assignments over that plane.
+
+    The floor (no-slip bounce-back, z = 1), the top (free slip, z = nz) and the fixed-density
+    outlet (anti-bounce-back, x = nx) give every fluid cell of their plane the same five links,
+    so one kernel over the plane needs no index list, and the outlet computes each cell's
+    velocity once instead of once per link. Each link writes the value lbmpy's index-list kernel
+    of the same boundary writes (:func:`_build_kernels`' ``boundaries``); the outlet only sums the
+    velocity in another order (fp32 round-off). Solid cells (``fluid`` = 0) write nothing, so the
+    values inside buildings (finite: solid cells relax with tau = 1), which the free-slip and extrapolation kernels read next to a building
+    that touches their boundary, stay those of the index-list kernels. The outlet's links into
+    the floor and top ghost planes, which lbmpy gives to those boundaries, are overwritten by the
+    floor and top kernels after it. Returns name -> (assignments, iteration slice, vectorised).
+    """
+    import pystencils as ps
+    import sympy as sp
+
+    dirs = [tuple(int(c) for c in d) for d in stencil]
+    inv = [dirs.index(tuple(-c for c in d)) for d in dirs]
+
+    def link(d: tuple[int, ...], i: int, value: Any) -> Any:
+        # m v + (1 - m) t with m = 1 or 0 is exactly v or t for finite values, and vectorises (a select does not).
+        target = src[d](inv[i])
+        return ps.Assignment(target, fluid.center * value + (1 - fluid.center) * target)
+
+    out: dict[str, tuple[Any, Any, bool]] = {}
+    floor = [link(d, i, src.center(i)) for i, d in enumerate(dirs) if d[2] == -1]
+    out["floor"] = (ps.AssignmentCollection(floor), ps.make_slice[1:-1, 1:-1, 1:2], vector)
+    # Free slip: the population leaving upwards comes back with its z component reversed, from the
+    # tangential neighbour it would have reached (lbmpy's FreeSlip with normal -z).
+    top = [link(d, i, src[d[0], d[1], 0](dirs.index((-d[0], -d[1], 1)))) for i, d in enumerate(dirs) if d[2] == 1]
+    out["top"] = (ps.AssignmentCollection(top), ps.make_slice[1:-1, 1:-1, -2:-1], vector)
+    if outlet == "fixed_density":
+        # f_inv(x + c_i) = 2 w_i (9/2 (c_i.u)^2 - 3/2 u^2) - f_i(x): zero-centred populations at rho = 1, u = sum_i c_i f_i.
+        u = sp.symbols("outlet_u_:3")
+        usq = sp.Symbol("outlet_usq")
+        sub = [ps.Assignment(u[a], sum(d[a] * src.center(i) for i, d in enumerate(dirs) if d[a] != 0)) for a in range(3)]
+        sub.append(ps.Assignment(usq, u[0] ** 2 + u[1] ** 2 + u[2] ** 2))
+        main = []
+        for i, d in enumerate(dirs):
+            if d[0] == 1:
+                cu = sum(d[a] * u[a] for a in range(3) if d[a] != 0)
+                w = sp.nsimplify(weights[i])
+                main.append(link(d, i, 2 * w * (sp.Rational(9, 2) * cu ** 2 - sp.Rational(3, 2) * usq) - src.center(i)))
+        # One cell across: the x loop (the vectorised one) has length 1, so the kernel is scalar.
+        out["outlet"] = (ps.AssignmentCollection(main, subexpressions=sub), ps.make_slice[-2:-1, 1:-1, 1:-1], False)
+    return out
+
+
 def _build_kernels(sides: str, outlet: str, threads: int, vectorize: str, cache_dir: Path) -> _Kernels:
     import pystencils as ps
     import sympy as sp
@@ -180,6 +247,7 @@ def _build_kernels(sides: str, outlet: str, threads: int, vectorize: str, cache_
     src, dst = ps.fields(f"src({q}), dst({q}): float32[3D]", layout="fzyx")
     omega_field = ps.fields("omega_field: float32[3D]", layout="fzyx")
     rho_field = ps.fields("rho: float32[3D]", layout="fzyx")
+    fluid_field = ps.fields("fluid: float32[3D]", layout="fzyx")
     vel_field = ps.fields("vel(3): float32[3D]", layout="fzyx")
     sum_u, sum_uu = ps.fields("sum_u(3), sum_uu: float64[3D]", layout="fzyx")
 
@@ -259,17 +327,27 @@ def _build_kernels(sides: str, outlet: str, threads: int, vectorize: str, cache_
             function_name=f"windplan_boundary_{name}_{outlet if name == 'outlet' else 'std'}")
         boundaries[name] = (kern.compile(), dtype)
 
+    def plane_config(vector: bool, iteration_slice: Any, name: str) -> Any:
+        # Each plane kernel reads one plane and writes the ghost plane beside it: no iteration
+        # reads what another writes, which pystencils cannot prove for neighbour writes.
+        return kernel_config(vector, target=target if vector else ps.Target.GenericCPU, iteration_slice=iteration_slice,
+                             skip_independence_check=True, function_name=name)
+
+    planes = {name: ps.create_kernel(assignments, plane_config(vector, sl, f"windplan_plane_{name}")).compile()
+              for name, (assignments, sl, vector) in _plane_boundaries(src, fluid_field, stencil, method.weights, outlet,
+                                                                         vectorize != "none").items()}
+
     return _Kernels(stream=stream, stream_sample=stream_sample, moments=moments, accumulate=accumulate,
-                    boundaries=boundaries,
+                    boundaries=boundaries, planes=planes,
                     stencil=np.array(stencil, dtype=np.int64), weights=np.array([float(w) for w in method.weights]),
                     vectorize=vectorize, threads=threads, compile_time_s=time.perf_counter() - t0)
 
 
 def load_kernels(sides: str = "periodic", outlet: str = "fixed_density", threads: int | None = None,
-                 vectorize: str = "auto", cache_dir: str | Path | None = None) -> _Kernels:
-    """Compiled kernels (memoised per process, cached on disk across processes)."""
+                 vectorize: str = "auto", cache_dir: str | Path | None = None, nx: int | None = None) -> _Kernels:
+    """Compiled kernels (memoised per process, cached on disk across processes); ``nx`` steers ``auto`` vectorisation."""
     threads = _resolve_threads(threads)
-    vec = _resolve_vectorize(vectorize)
+    vec = _resolve_vectorize(vectorize, nx)
     cdir = Path(cache_dir) / "cpujit" if cache_dir is not None else default_cache_dir()
     key = (sides, outlet, threads, vec, str(cdir))
     with _KERNEL_LOCK:
@@ -358,13 +436,14 @@ class LbmpySimulation:
         self.shape = model_scene.shape
         self.step = 0
         self.samples = 0
-        nx, ny, nz = self.shape
         self.fluid = ~model_scene.occupancy
         self._periodic = solver.sides == "periodic"
 
         self.src = _padded(self.shape, 19, np.float32)
         self.dst = _padded(self.shape, 19, np.float32)
         self.omega = _padded(self.shape, 1, np.float32)
+        self.fluid_mask = _padded(self.shape, 1, np.float32)  # 1 in fluid cells: the plane boundary kernels' links
+        self.fluid_mask[1:-1, 1:-1, 1:-1] = self.fluid
         self.rho = _padded(self.shape, 1, np.float32)
         self.vel = _padded(self.shape, 3, np.float32)
         self.sum_u = _padded(self.shape, 3, np.float64)
@@ -375,8 +454,8 @@ class LbmpySimulation:
         self._set_boundaries()
 
         c = solver.smagorinsky
-        self._stream_args = [dict(src=self.src, dst=self.dst, omega_field=self.omega, smagorinsky_constant=c),
-                             dict(src=self.dst, dst=self.src, omega_field=self.omega, smagorinsky_constant=c)]
+        self._stream_args = [{"src": self.src, "dst": self.dst, "omega_field": self.omega, "smagorinsky_constant": c},
+                             {"src": self.dst, "dst": self.src, "omega_field": self.omega, "smagorinsky_constant": c}]
         self._parity = 0
         self.setup_time_s = time.perf_counter() - t0
 
@@ -424,11 +503,21 @@ class LbmpySimulation:
         flags = _flags(self.scene.occupancy, self.solver.sides)
         stencil = self.kernels.stencil
         flag_of = {"wall": _WALL, "inlet": _INLET, "top": _TOP, "outlet": _OUTLET, "south": _SOUTH, "north": _NORTH}
+        fused = self.solver.boundary_kernels == "fused"
+        # Plane kernels first: the fixed-density outlet's writes into the floor and top ghost planes
+        # are overwritten by the floor and top kernels after it (see _plane_boundaries).
+        planes = self.kernels.planes if fused else {}
+        self._plane_calls: list[Callable[..., None]] = [planes[n] for n in ("outlet", "floor", "top") if n in planes]
         self._boundary_calls: list[tuple[Callable[..., None], np.ndarray]] = []
         self.link_counts: dict[str, int] = {}
         for name, (kernel, dtype) in self.kernels.boundaries.items():
             x, y, z, d = _links(flags, flag_of[name], stencil)
             self.link_counts[name] = int(x.size)
+            if name in planes:
+                continue
+            if name == "wall" and "floor" in planes:
+                keep = ~((z == 1) & (stencil[d, 2] == -1))  # the floor plane kernel has these
+                x, y, z, d = x[keep], y[keep], z[keep], d[keep]
             if x.size == 0:
                 continue
             index = np.zeros(x.size, dtype=dtype)
@@ -438,6 +527,17 @@ class LbmpySimulation:
                 z_mid = (z - 1 + 0.5 + 0.5 * stencil[d, 2]) * self.scene.dx
                 index["vel_0"] = self._profile_lattice(z_mid)
             self._boundary_calls.append((kernel, index))
+        ny = self.shape[1]
+        # (ghost row, its periodic image, populations) copied before the boundary kernels. The ghost
+        # rows feed the five populations entering y = 1 (and y = ny) and the free-slip top and the
+        # extrapolation outlet, which read only those five; the "index" reference copies all 19.
+        self._periodic_rows: list[tuple[int, int, Any]] = []
+        if self._periodic:
+            for ghost, image, cy in ((0, ny, 1), (ny + 1, 1, -1)):
+                pops: Any = slice(None)
+                if fused:
+                    pops = [int(i) for i in np.flatnonzero(stencil[:, 1] == cy)]
+                self._periodic_rows.append((ghost, image, pops))
 
     # --- stepping -------------------------------------------------------------------------------
     def run(self, steps: int, sample: bool = False) -> None:
@@ -447,15 +547,16 @@ class LbmpySimulation:
         pass adds it to the fp64 sums: cheaper than :meth:`accumulate` after the step.
         """
         steps = int(steps)
-        ny = self.shape[1]
         stream, stream_sample = self.kernels.stream, self.kernels.stream_sample
-        calls = self._boundary_calls
+        planes, calls = self._plane_calls, self._boundary_calls
+        rows, mask = self._periodic_rows, self.fluid_mask
         for n in range(steps):
             args = self._stream_args[self._parity]
             src = args["src"]
-            if self._periodic:
-                src[:, 0] = src[:, ny]
-                src[:, ny + 1] = src[:, 1]
+            for ghost, image, pops in rows:
+                src[:, ghost, :, pops] = src[:, image, :, pops]
+            for plane in planes:
+                plane(src=src, fluid=mask)
             for kernel, index in calls:
                 kernel(src=src, indexField=index)
             if sample and n == steps - 1:
@@ -536,7 +637,13 @@ class LbmpySolver:
     threads
         OpenMP threads compiled into the kernels; None uses ``OMP_NUM_THREADS`` or min(2, cores).
     vectorize
-        ``"auto"`` (AVX-512, else AVX2, else scalar), ``"avx512"``, ``"avx"`` or ``"none"``.
+        ``"auto"`` (per grid: AVX-512, or AVX2 where 8 but not 16 divides nx; else scalar),
+        ``"avx512"``, ``"avx"`` or ``"none"``.
+    boundary_kernels
+        ``"fused"`` (default): one kernel per plane for the floor, the top and the fixed-density
+        outlet, index lists for the rest; ``"index"``: every boundary by lbmpy's index-list
+        kernels, the slower reference the fused one is tested against (same boundary conditions;
+        the flow agrees to fp32 round-off).
     initial_noise
         Amplitude of the seeded Gaussian perturbation of the initial velocity, as a fraction of
         the inlet's top lattice speed.
@@ -558,6 +665,7 @@ class LbmpySolver:
     inlet_clearance: int = 1
     threads: int | None = None
     vectorize: str = "auto"
+    boundary_kernels: str = "fused"
     initial_noise: float = 0.01
     max_lattice_velocity: float = 0.3
     density_bounds: tuple[float, float] = (0.8, 1.2)
@@ -573,6 +681,8 @@ class LbmpySolver:
             raise CfdError(f"outlet must be one of {OUTLETS}, got {self.outlet!r}")
         if self.vectorize not in VECTORIZE:
             raise CfdError(f"vectorize must be one of {VECTORIZE}, got {self.vectorize!r}")
+        if self.boundary_kernels not in BOUNDARY_KERNELS:
+            raise CfdError(f"boundary_kernels must be one of {BOUNDARY_KERNELS}, got {self.boundary_kernels!r}")
         if self.buffer_cells is not None and (isinstance(self.buffer_cells, bool) or int(self.buffer_cells) < 0):
             raise CfdError(f"buffer_cells must be None or a non-negative integer, got {self.buffer_cells!r}")
         if int(self.inlet_clearance) < 0:
@@ -594,9 +704,9 @@ class LbmpySolver:
             return int(np.clip(nx // 8, 4, 32))
         return int(self.buffer_cells)
 
-    def kernels(self) -> _Kernels:
-        """The compiled kernels of this configuration (compiled or loaded on first use)."""
-        return load_kernels(self.sides, self.outlet, self.threads, self.vectorize, self.cache_dir)
+    def kernels(self, nx: int | None = None) -> _Kernels:
+        """The compiled kernels of this configuration for grids of ``nx`` cells along x (compiled or loaded on first use)."""
+        return load_kernels(self.sides, self.outlet, self.threads, self.vectorize, self.cache_dir, nx)
 
     def model_scene(self, scene: Scene, inflow: Inflow) -> Scene:
         """``scene`` rotated into the model frame of ``inflow``, checked against the inlet and the sponge."""
@@ -615,7 +725,7 @@ class LbmpySolver:
         # root logger to WARNING (silencing the caller's INFO logs): put the level back.
         root_level = logging.getLogger().level
         try:
-            return LbmpySimulation(self.kernels(), model, inflow, units, self, int(seed))
+            return LbmpySimulation(self.kernels(model.shape[0]), model, inflow, units, self, int(seed))
         finally:
             logging.getLogger().setLevel(root_level)
 
@@ -628,5 +738,5 @@ class LbmpySolver:
         return {"smagorinsky": self.smagorinsky, "sides": self.sides, "outlet": self.outlet,
                 "buffer_cells": self.buffer_cells, "sponge_tau": self.sponge_tau,
                 "inlet_clearance": int(self.inlet_clearance), "threads": self.threads, "vectorize": self.vectorize,
-                "initial_noise": self.initial_noise, "max_lattice_velocity": self.max_lattice_velocity,
-                "density_bounds": list(self.density_bounds), "max_density_drift": self.max_density_drift}
+                "boundary_kernels": self.boundary_kernels, "initial_noise": self.initial_noise,
+                "max_lattice_velocity": self.max_lattice_velocity, "density_bounds": list(self.density_bounds), "max_density_drift": self.max_density_drift}
