@@ -4,6 +4,13 @@
     python bench/lbm.py --drift              # also: mean-density drift of the outlet treatments
     python bench/lbm.py --threads 1 --repeats 9
     python bench/lbm.py --xlb-steps 20       # XLB (if installed) in the same run, and the lbmpy/XLB ratio
+    python bench/lbm.py --threads 1 --only-campaign   # just the campaign samples, old vs new boundary path
+
+Campaign samples: whole ``solve`` calls at the dataset's grids (40 x 24 x 24 tunnel at 0.125 m,
+64 x 64 x 32 city at 4 m; 4 flow-throughs, averages over the last 2 every 0.02), with the
+reference boundary path (``boundary_kernels="index"``, the vector target ``auto`` chose before
+it went per grid) and the default one alternating in the same process; set-up (index lists,
+arrays) is inside each sample, kernel loading is not (a campaign process loads them once).
 
 The CPU may be shared: every figure is the best and the median of ``--repeats`` timed blocks,
 and the averaging overhead is measured in alternating pairs (plain block, block sampled every
@@ -22,6 +29,7 @@ import time
 import numpy as np
 
 from windplan.cfd import Inflow, Schedule
+from windplan.cfd.schedule import flow_through_steps
 from windplan.geometry import Scene
 
 
@@ -32,6 +40,59 @@ def city_scene(shape: tuple[int, int, int], dx: float = 4.0) -> Scene:
     occ[nx // 4:nx // 4 + nx // 16, ny // 4:ny // 4 + ny // 8, :min(7, nz - 2)] = True
     occ[nx // 2:nx // 2 + nx // 12, ny // 2:ny // 2 + ny // 6, :min(11, nz - 2)] = True
     return Scene(occ, dx=dx, name=f"bench{nx}x{ny}x{nz}")
+
+
+def tunnel_scene(shape: tuple[int, int, int] = (40, 24, 24), dx: float = 0.125) -> Scene:
+    """Two blocks on the tunnel floor (8 and 12 cells tall), clear of inlet and sponge."""
+    occ = np.zeros(shape, dtype=bool)
+    occ[12:16, 9:14, :8] = True
+    occ[20:23, 4:8, :12] = True
+    return Scene(occ, dx=dx, name="bench-tunnel")
+
+
+def _loadavg() -> str:
+    with open("/proc/loadavg", encoding="ascii") as fh:
+        return " ".join(fh.read().split()[:3])
+
+
+def campaign_samples(threads: int, repeats: int) -> None:
+    """Wall time per campaign sample, reference (index-list boundaries) against the default path, alternating."""
+    from windplan.cfd.lbmpy_engine import LbmpySolver, _resolve_vectorize
+
+    paths = {"index": LbmpySolver(threads=threads, boundary_kernels="index", vectorize=_resolve_vectorize("auto")),
+             "fused": LbmpySolver(threads=threads)}
+    cases = [("tunnel", tunnel_scene(), Inflow(3.0, z0=0.002, z_ref=1.0)),
+             ("city", city_scene((64, 64, 32)), Inflow(4.0, wind_from_deg=250.0, z0=0.5, z_ref=10.0))]
+    print(f"\nCampaign samples ({threads} thread(s), 4 flow-throughs, averages over the last 2 every 0.02; "
+          f"best and median of {repeats}, the two paths alternating):")
+    for name, scene, inflow in cases:
+        units = inflow.lattice_units(scene.dx, scene.extent[2])
+        schedule = Schedule.from_flow_throughs(4, 2, 0.02, flow_through_steps(scene.extent[0], inflow.speed, units))
+        for solver in paths.values():
+            solver.kernels(scene.shape[0])  # loaded once per campaign process, as there
+        walls: dict[str, list[float]] = {k: [] for k in paths}
+        setups: dict[str, list[float]] = {k: [] for k in paths}
+        mlups: dict[str, list[float]] = {k: [] for k in paths}
+        loads = [_loadavg()]
+        for _ in range(repeats):
+            for key, solver in paths.items():
+                t0 = time.perf_counter()
+                res = solver.solve(scene, inflow, schedule)
+                walls[key].append(time.perf_counter() - t0)
+                setups[key].append(res.diagnostics.setup_time_s)
+                mlups[key].append(res.diagnostics.mlups)
+                assert res.stable, res.diagnostics.reason
+            loads.append(_loadavg())
+        nx, ny, nz = scene.shape
+        for key, solver in paths.items():
+            vec = solver.kernels(nx).vectorize
+            print(f"  {name} {nx}x{ny}x{nz}, {schedule.total_steps} steps, {key:<5} [{vec}]: "
+                  f"{min(walls[key]):.2f} s best, {statistics.median(walls[key]):.2f} s median per sample "
+                  f"(set-up {statistics.median(setups[key]) * 1e3:.0f} ms); stepping {statistics.median(mlups[key]):.1f} "
+                  f"MLUPS median")
+        print(f"  {name}: index / fused wall per sample {min(walls['index']) / min(walls['fused']):.2f}x (best vs best), "
+              f"{statistics.median(walls['index']) / statistics.median(walls['fused']):.2f}x (median vs median); "
+              f"/proc/loadavg {' -> '.join(loads)}")
 
 
 def _timed(fn, *args) -> float:
@@ -144,12 +205,14 @@ def main() -> None:
     parser.add_argument("--xlb-steps", type=int, default=20, help="time steps per timed XLB block (it is slower)")
     parser.add_argument("--xlb-repeats", type=int, default=3)
     parser.add_argument("--no-xlb", action="store_true", help="skip XLB even when it is installed")
+    parser.add_argument("--campaign-repeats", type=int, default=3, help="samples per path and grid (0 skips them)")
+    parser.add_argument("--only-campaign", action="store_true", help="only the campaign samples")
     args = parser.parse_args()
     everies = [int(e) for e in args.every.split(",")]
-
-    def loadavg() -> str:
-        with open("/proc/loadavg", encoding="ascii") as fh:
-            return fh.read().strip()
+    if args.only_campaign:
+        campaign_samples(args.threads, max(1, args.campaign_repeats))
+        return
+    loadavg = _loadavg
 
     print(f"lbmpy engine, {args.threads} OpenMP thread(s), fp32 D3Q19 SRT + Smagorinsky; "
           f"/proc/loadavg before: {loadavg()}")
@@ -169,6 +232,8 @@ def main() -> None:
         print(f"  lbmpy / XLB: {r['best'] / x['best']:.1f}x (best vs best), {r['median'] / x['median']:.1f}x "
               f"(median vs median); goal >= 20x")
     print(f"/proc/loadavg after: {loadavg()}")
+    if args.campaign_repeats > 0:
+        campaign_samples(args.threads, args.campaign_repeats)
     if args.drift:
         drift((64, 32, 32), args.drift_steps, args.threads)
 
