@@ -102,6 +102,50 @@ def test_an_interrupted_campaign_keeps_finished_samples(tmp_path, solver):
     assert resumed.already_done == 2 and resumed.accepted == 2
 
 
+def test_an_engine_failure_stops_the_campaign_and_is_retried_on_resume(tmp_path, solver, monkeypatch):
+    from windplan.cfd.errors import EngineFailure
+    from windplan.cfd.lbmpy_engine import LbmpySimulation
+
+    plan = plan_samples(["g0", "g1"], 2, seed=4)
+    real_run = LbmpySimulation.run
+    simulations: list[LbmpySimulation] = []  # kept alive, so that no two share an identity
+
+    def run_then_fail(self, steps, sample=False):  # the engine dies (say, out of memory) in the third sample
+        if not any(s is self for s in simulations):
+            simulations.append(self)
+        if len(simulations) == 3 and self.step > 0:
+            raise MemoryError("cannot allocate the populations")
+        return real_run(self, steps, sample)
+
+    monkeypatch.setattr(LbmpySimulation, "run", run_then_fail)
+    with pytest.raises(EngineFailure, match="MemoryError: cannot allocate"):
+        run_campaign(plan, _scene, solver, SCHEDULE, tmp_path, shard_size=10, progress=False)
+    done, rejected = finished_ids(tmp_path)
+    assert done == {plan[0].sample_id, plan[1].sample_id}  # the finished ones were flushed
+    assert rejected == set() and not (tmp_path / REJECTED_LOG).exists()  # an engine failure is no rejection
+    monkeypatch.setattr(LbmpySimulation, "run", real_run)
+    resumed = run_campaign(plan, _scene, solver, SCHEDULE, tmp_path, shard_size=10, progress=False)
+    assert resumed.already_done == 2 and resumed.accepted == 2 and resumed.rejected == 0
+
+
+def test_a_single_run_reports_progress_and_fails_loudly(solver, monkeypatch):
+    from windplan.cfd.errors import EngineFailure
+    from windplan.cfd.inflow import Inflow
+    from windplan.cfd.lbmpy_engine import LbmpySimulation
+
+    seen = []
+    result = solver.solve(_scene("g0"), Inflow(3.0), SCHEDULE, progress=lambda step, total: seen.append((step, total)))
+    assert result.stable and seen[-1] == (SCHEDULE.total_steps, SCHEDULE.total_steps)
+    assert [s for s, _ in seen] == sorted({s for s, _ in seen})  # one call per stretch, in order
+
+    def broken(self, steps, sample=False):
+        raise RuntimeError("kernel crashed")
+
+    monkeypatch.setattr(LbmpySimulation, "run", broken)
+    with pytest.raises(EngineFailure, match="failed at step 0 of 120: RuntimeError: kernel crashed"):
+        solver.solve(_scene("g0"), Inflow(3.0), SCHEDULE)
+
+
 KILLABLE = """
 import sys
 import numpy as np

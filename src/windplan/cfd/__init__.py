@@ -7,7 +7,7 @@ time-averaged u, v, w [m/s] and k [m^2/s^2] in the world frame plus diagnostics 
 stability verdict. lbmpy and pystencils are imported only when an engine is built.
 """
 
-from windplan.cfd.errors import CfdError, EngineUnavailableError
+from windplan.cfd.errors import CfdError, EngineFailure, EngineUnavailableError
 from windplan.cfd.inflow import KAPPA, Inflow
 from windplan.cfd.schedule import Schedule, flow_through_steps
 from windplan.cfd.solver import Diagnostics, FlowResult, Solver, make_solver
@@ -17,6 +17,7 @@ __all__ = [
     "AIR_VISCOSITY",
     "CfdError",
     "Diagnostics",
+    "EngineFailure",
     "EngineUnavailableError",
     "FlowResult",
     "Inflow",

@@ -5,12 +5,14 @@ index)``, so a campaign planned twice is the same campaign, and adding geometrie
 samples never changes the ones already planned. A campaign directory holds:
 
 * ``shard-*.h5``: accepted samples (:mod:`windplan.cfd.shards`), written atomically a few at a time;
-* ``rejected.jsonl``: one JSON line per unstable run (sample id, reason, diagnostics).
+* ``rejected.jsonl``: one JSON line per physically unstable run (sample id, reason, diagnostics).
 
 Resume reads both and skips every sample already in a shard or already rejected, so a
 killed campaign restarted with the same arguments does no finished work twice and never
 writes a sample twice. Samples computed but not yet flushed to a shard when the process
-dies are recomputed (Ctrl-C flushes them first). Parallel jobs split the plan with
+dies are recomputed (Ctrl-C and engine failures flush them first). An engine failure
+(:class:`~windplan.cfd.errors.EngineFailure`) stops the campaign and is never a rejection:
+the sample runs again on the next resume. Parallel jobs split the plan with
 ``part``/``parts`` (sample ``i`` belongs to part ``i % parts``), so they never overlap.
 """
 
@@ -234,8 +236,11 @@ def run_campaign(
             summary.accepted += 1
             if len(buffer) >= shard_size:
                 flush()
-    except KeyboardInterrupt:
-        log.warning("interrupted: writing the %d finished samples before stopping", len(buffer))
+    except BaseException as exc:
+        # Ctrl-C, or an engine failure (EngineFailure: a bug, out of memory): keep what is finished, then
+        # stop loudly. The failed sample is not recorded anywhere, so the next resume runs it again.
+        why = "interrupted" if isinstance(exc, KeyboardInterrupt) else f"stopped by {type(exc).__name__}"
+        log.warning("%s: writing the %d finished samples before stopping", why, len(buffer))
         flush()
         raise
     flush()

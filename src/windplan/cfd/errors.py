@@ -10,3 +10,8 @@ class CfdError(ValueError):
 
 class EngineUnavailableError(ImportError):
     """A CFD engine whose optional dependencies are not installed; the message says how to install them."""
+
+
+class EngineFailure(RuntimeError):
+    """The engine itself failed during a run (a bug, out of memory, a kernel or XLA error): not a physical
+    instability, so a campaign never records the sample as rejected and a resume runs it again."""

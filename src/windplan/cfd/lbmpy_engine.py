@@ -53,6 +53,7 @@ from windplan.cfd.schedule import Schedule
 from windplan.cfd.solver import (
     CFD_INSTALL_HINT,
     FlowResult,
+    Progress,
     StabilityCheck,
     check_model_domain,
     check_stability,
@@ -619,9 +620,10 @@ class LbmpySolver:
         finally:
             logging.getLogger().setLevel(root_level)
 
-    def solve(self, scene: Scene, inflow: Inflow, schedule: Schedule, seed: int = 0) -> FlowResult:
+    def solve(self, scene: Scene, inflow: Inflow, schedule: Schedule, seed: int = 0,
+              progress: Progress | None = None) -> FlowResult:
         """Simulate ``inflow`` over ``scene`` following ``schedule``; see :class:`windplan.cfd.solver.Solver`."""
-        return solve_with(self, scene, inflow, schedule, seed)
+        return solve_with(self, scene, inflow, schedule, seed, progress=progress)
 
     def summary(self) -> dict[str, Any]:
         """Plain-data options for logs and JSON."""

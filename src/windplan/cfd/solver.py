@@ -9,9 +9,12 @@ value of velocity and TKE, and a value a training loss can digest (NaN would poi
 Use :attr:`FlowResult.solid` to tell them apart from fluid cells at rest. Values the engines
 keep on boundary nodes are never physical and never reach the output.
 
-An unstable run does not raise: it returns a :class:`FlowResult` whose ``diagnostics.stable``
-is False with the reason, and whose fields are all NaN so that nothing downstream can use them
-by accident. Callers must reject such results (``result.stable``).
+A physically unstable run does not raise: it returns a :class:`FlowResult` whose
+``diagnostics.stable`` is False with the reason, and whose fields are all NaN so that nothing
+downstream can use them by accident. Callers must reject such results (``result.stable``).
+An engine that fails (an exception inside a kernel, out of memory) raises
+:class:`~windplan.cfd.errors.EngineFailure` instead: that says nothing about the sample, so it
+must never be recorded as a rejection.
 """
 
 from __future__ import annotations
@@ -20,17 +23,21 @@ import importlib.util
 import math
 import time
 from dataclasses import asdict, dataclass, field
+from collections.abc import Callable
 from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
-from windplan.cfd.errors import CfdError, EngineUnavailableError
+from windplan.cfd.errors import CfdError, EngineFailure, EngineUnavailableError
 from windplan.cfd.inflow import Inflow
 from windplan.cfd.schedule import Schedule
 from windplan.cfd.units import LatticeUnits
 from windplan.conventions import FIELD_CHANNELS
 from windplan.geometry.rotation import fields_to_world, to_model_frame
 from windplan.geometry.scene import Scene
+
+Progress = Callable[[int, int], None]
+"""Called as ``progress(step, total_steps)`` while a run advances."""
 
 CFD_INSTALL_HINT = 'pip install -e ".[cfd]"'
 XLB_INSTALL_HINT = 'pip install -e ".[xlb]"  (xlb==0.3.1 warp-lang==1.10.1 jax==0.10.1 jaxlib==0.10.1)'
@@ -170,11 +177,13 @@ class Solver(Protocol):
 
     name: str
 
-    def solve(self, scene: Scene, inflow: Inflow, schedule: Schedule, seed: int = 0) -> FlowResult:
+    def solve(self, scene: Scene, inflow: Inflow, schedule: Schedule, seed: int = 0,
+              progress: Progress | None = None) -> FlowResult:
         """Simulate the wind ``inflow`` over ``scene`` (world frame) following ``schedule``.
 
         ``seed`` fixes the small random perturbation of the initial field. Bad inputs raise
-        :class:`~windplan.cfd.errors.CfdError`; instability never raises (see the module doc).
+        :class:`~windplan.cfd.errors.CfdError`; instability never raises, an engine failure raises
+        :class:`~windplan.cfd.errors.EngineFailure` (see the module doc).
         """
         ...
 
@@ -322,7 +331,7 @@ class EngineSolver(Protocol):
 
 
 def solve_with(solver: EngineSolver, scene: Scene, inflow: Inflow, schedule: Schedule, seed: int = 0,
-               first_run_compiles: bool = False) -> FlowResult:
+               first_run_compiles: bool = False, progress: Progress | None = None) -> FlowResult:
     """The engines' ``solve``: check the inputs, answer still air exactly, else prepare and :func:`run_schedule`.
 
     The model scene is validated (and the bad geometry refused) even for still air.
@@ -337,18 +346,21 @@ def solve_with(solver: EngineSolver, scene: Scene, inflow: Inflow, schedule: Sch
     sim = solver.prepare_model(model, inflow, seed)
     diag = Diagnostics(engine=solver.name, units=sim.units.summary())
     diag.extra = {"options": solver.summary(), **sim.diagnostics_extra()}
-    return run_schedule(sim, model, scene, inflow, schedule, diag, t_setup, first_run_compiles=first_run_compiles)
+    return run_schedule(sim, model, scene, inflow, schedule, diag, t_setup, first_run_compiles=first_run_compiles,
+                        progress=progress)
 
 
 def run_schedule(sim: Simulation, model_scene: Scene, scene: Scene, inflow: Inflow, schedule: Schedule,
-                 diag: Diagnostics, t_setup: float, first_run_compiles: bool = False) -> FlowResult:
+                 diag: Diagnostics, t_setup: float, first_run_compiles: bool = False,
+                 progress: Progress | None = None) -> FlowResult:
     """Step ``sim`` through ``schedule`` (averaging, stability checks) and turn it into a :class:`FlowResult`.
 
-    Shared by the engines; ``sim.check()`` returns a :class:`StabilityCheck`. An
-    instability or an exception inside the engine ends the run with ``stable=False`` and the
-    reason (never an exception that loses it). ``t_setup`` is when set-up began
+    Shared by the engines; ``sim.check()`` returns a :class:`StabilityCheck`. A physical
+    instability ends the run with ``stable=False`` and the reason; an exception inside the
+    engine raises :class:`EngineFailure` naming the step. ``t_setup`` is when set-up began
     (``time.perf_counter()``); with ``first_run_compiles`` the first call of ``sim.run``
-    (a JIT compilation) also counts as set-up.
+    (a JIT compilation) also counts as set-up. ``progress(step, total_steps)`` is called
+    after every stretch of steps (sampling and checking points).
     """
     samples = {int(s) for s in schedule.sample_steps}
     events = sorted(samples | set(range(schedule.check_every, schedule.total_steps + 1, schedule.check_every))
@@ -371,8 +383,13 @@ def run_schedule(sim: Simulation, model_scene: Scene, scene: Scene, inflow: Infl
                 if not res.stable:
                     diag.stable, diag.reason = False, res.reason
                     break
-    except Exception as exc:  # a kernel or XLA failure must not lose the verdict either
-        diag.stable, diag.reason = False, f"engine error at step {sim.step}: {type(exc).__name__}: {exc}"
+            if progress is not None:
+                progress(sim.step, schedule.total_steps)
+    except (KeyboardInterrupt, EngineFailure):
+        raise
+    except Exception as exc:  # a bug or out of memory: says nothing about the flow, so never a rejection
+        raise EngineFailure(f"the {diag.engine} engine failed at step {sim.step} of {schedule.total_steps}: "
+                            f"{type(exc).__name__}: {exc}") from exc
     wall = time.perf_counter() - t0
     diag.setup_time_s = (t0 - t_setup) + (first_run_s if first_run_compiles else 0.0)
     if first_run_compiles:

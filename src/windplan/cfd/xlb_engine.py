@@ -75,6 +75,7 @@ from windplan.cfd.schedule import Schedule
 from windplan.cfd.solver import (
     XLB_INSTALL_HINT,
     FlowResult,
+    Progress,
     StabilityCheck,
     check_model_domain,
     check_stability,
@@ -531,9 +532,10 @@ class XlbSolver:
         """Set up a simulation on a model-frame scene that :meth:`model_scene` has validated."""
         return XlbSimulation(model, inflow, inflow.lattice_units(model.dx, model.extent[2]), self, int(seed))
 
-    def solve(self, scene: Scene, inflow: Inflow, schedule: Schedule, seed: int = 0) -> FlowResult:
+    def solve(self, scene: Scene, inflow: Inflow, schedule: Schedule, seed: int = 0,
+              progress: Progress | None = None) -> FlowResult:
         """Simulate ``inflow`` over ``scene`` following ``schedule``; see :class:`windplan.cfd.solver.Solver`."""
-        return solve_with(self, scene, inflow, schedule, seed, first_run_compiles=True)
+        return solve_with(self, scene, inflow, schedule, seed, first_run_compiles=True, progress=progress)
 
     def summary(self) -> dict[str, Any]:
         """Plain-data options for logs and JSON."""
