@@ -1,3 +1,4 @@
+import json
 from pathlib import Path
 
 import pytest
@@ -37,15 +38,20 @@ def test_an_unstable_run_writes_no_shard(tmp_path):
 
 
 def test_a_tiny_campaign_runs_and_resumes(tmp_path):
-    overrides = ["campaign=tiny", "schedule.preset=test", "cfd.engine.options.threads=1", "progress=false",
-                 f"paths.output_dir={tmp_path}"]
-    first = run(_compose(overrides))
-    assert first["accepted"] == 4 and first["rejected"] == 0
-    again = run(_compose(overrides))
-    assert again["accepted"] == 0 and again["already_done"] == 4
-    samples = [s for shard in list_shards(tmp_path / "campaign") for s in iter_samples(shard)]
-    assert len(samples) == 4 and {s.attrs["wind_from_deg"] for s in samples} == {270.0}
-    assert {s.attrs["geometry_id"] for s in samples} == {"scenario1-v0", "scenario1-v1"}
+    def overrides(run_dir):  # every Hydra run has its own run dir; the campaign's directory stays the same
+        return ["campaign=tiny", "schedule.preset=test", "cfd.engine.options.threads=1", "progress=false",
+                f"paths.output_dir={run_dir}", f"paths.dataset_dir={tmp_path / 'datasets'}"]
+
+    first = run(_compose(overrides(tmp_path / "run1")))
+    assert first["accepted"] == 6 and first["rejected"] == 0
+    again = run(_compose(overrides(tmp_path / "run2")))  # a plain rerun resumes
+    assert again["accepted"] == 0 and again["already_done"] == 6
+    samples = [s for shard in list_shards(tmp_path / "datasets" / "tiny") for s in iter_samples(shard)]
+    assert len(samples) == 6 and {s.attrs["wind_from_deg"] for s in samples} == {270.0}
+    assert {s.attrs["geometry_id"] for s in samples} == {"scenario1-v0", "scenario1-v1", "towers-tunnel-s0"}
+    (towers,) = {json.loads(s.attrs["geometry_source"])["family"] for s in samples
+                 if s.attrs["geometry_id"].startswith("towers")}
+    assert towers == "towers" and all(s.fields[0].max() > 0.5 for s in samples)
 
 
 def test_engine_selection_errors(tmp_path):
@@ -72,6 +78,7 @@ def test_campaign_scales_out_with_the_submitit_local_launcher(tmp_path):
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=600, cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr[-3000:]
     samples = [s.sample_id for shard in list_shards(out) for s in iter_samples(shard)]
-    assert sorted(samples) == ["scenario1-v0-000", "scenario1-v0-001", "scenario1-v1-000", "scenario1-v1-001"]
+    assert sorted(samples) == ["scenario1-v0-000", "scenario1-v0-001", "scenario1-v1-000", "scenario1-v1-001",
+                               "towers-tunnel-s0-000", "towers-tunnel-s0-001"]
     assert {p.name.split("-")[1] for p in list_shards(out)} == {"p000", "p001"}  # both parts wrote
     assert len(list((tmp_path / "multirun").glob("*/campaign_summary.json"))) == 2

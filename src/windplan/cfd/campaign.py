@@ -54,7 +54,7 @@ class SampleSpec:
 
 def plan_samples(
     geometry_ids: Sequence[str],
-    per_geometry: int,
+    per_geometry: int | Mapping[str, int],
     seed: int,
     speed_range: tuple[float, float] = (0.0, 6.5),
     fixed_direction: Mapping[str, float] | None = None,
@@ -66,7 +66,7 @@ def plan_samples(
     geometry_ids
         Unique geometry names (characters ``[A-Za-z0-9_.@,+=-]``; they become HDF5 group names).
     per_geometry
-        Samples per geometry.
+        Samples per geometry: one number for all, or geometry id -> number.
     seed
         Campaign seed; each sample's draws come from ``(seed, crc32(geometry_id), index)``.
     speed_range
@@ -75,8 +75,10 @@ def plan_samples(
         Geometry id -> wind direction [deg] for geometries whose wind cannot turn (a wind
         tunnel blows from 270); others draw directions uniformly in [0, 360).
     """
-    if per_geometry < 1:
-        raise CfdError(f"per_geometry must be >= 1, got {per_geometry}")
+    counts = {gid: per_geometry.get(gid) if isinstance(per_geometry, Mapping) else per_geometry for gid in geometry_ids}
+    for gid, n in counts.items():
+        if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+            raise CfdError(f"per_geometry must be an integer >= 1, got {n!r} for {gid!r}")
     lo, hi = (float(v) for v in speed_range)
     if not (np.isfinite(lo) and np.isfinite(hi)) or lo < 0 or hi < lo:
         raise CfdError(f"speed_range must satisfy 0 <= lo <= hi, got {speed_range}")
@@ -87,7 +89,7 @@ def plan_samples(
     for gid in geometry_ids:
         if not gid or any(not (c.isalnum() or c in "_.@,+=-") for c in gid):
             raise CfdError(f"geometry id {gid!r} may hold only letters, digits and _.@,+=-")
-        for k in range(per_geometry):
+        for k in range(counts[gid]):
             rng = np.random.default_rng([seed, zlib.crc32(gid.encode()), k])
             speed = round(float(rng.uniform(lo, hi)), 3)
             direction = round(float(rng.uniform(0.0, 360.0)), 2)

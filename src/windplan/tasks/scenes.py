@@ -29,7 +29,7 @@ def osm_load_options(spec: Mapping[str, Any]) -> dict[str, Any]:
 
 
 def build_scene(spec: Mapping[str, Any], wind_from_deg: float | None = None) -> Scene:
-    """Build the scene a scenario config describes (``kind``: windtunnel, osm or mesh).
+    """Build the scene a scenario config describes (``kind``: windtunnel, procedural, osm or mesh).
 
     With ``wind_from_deg`` None the scene is in the world frame; otherwise in the model frame
     of that wind: map tiles rotate their polygons before rasterising (exact), other scenes
@@ -47,6 +47,10 @@ def build_scene(spec: Mapping[str, Any], wind_from_deg: float | None = None) -> 
         from windplan.geometry.windtunnel import named_scene
 
         scene = named_scene(spec["name"], dx=spec["dx"])
+    elif kind == "procedural":
+        from windplan.geometry.procedural import procedural_scene
+
+        scene = procedural_scene(spec["family"], spec["seed"], spec.get("scale", "tunnel"), name=spec.get("name"))
     elif kind == "mesh":
         from windplan.geometry.mesh import scene_from_mesh
 
@@ -54,7 +58,7 @@ def build_scene(spec: Mapping[str, Any], wind_from_deg: float | None = None) -> 
                                 padding=spec.get("padding", 0.0), repair=spec.get("repair", True),
                                 name=spec.get("name"))
     else:
-        raise GeometryError(f"unknown scenario kind {kind!r}; use windtunnel, osm or mesh")
+        raise GeometryError(f"unknown scenario kind {kind!r}; use windtunnel, procedural, osm or mesh")
     return scene if wind_from_deg is None else to_model_frame(scene, wind_from_deg)
 
 

@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import json
 import logging
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterator, Mapping
+from contextlib import contextmanager
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -60,7 +62,8 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     log.info("simulating %s: %s cells, %.2f m/s from %.0f deg, %d steps (%s)", scene.name,
              "x".join(map(str, scene.shape)), inflow.speed, inflow.wind_from_deg, schedule.total_steps,
              solver.name)
-    result = solver.solve(scene, inflow, schedule, seed=int(cfg.seed))
+    with _step_progress(schedule.total_steps, cfg.progress) as progress:
+        result = solver.solve(scene, inflow, schedule, seed=int(cfg.seed), progress=progress)
     diag = result.diagnostics.as_dict()
     (out / "diagnostics.json").write_text(json.dumps(diag, indent=2, default=str))
     if not result.stable:
@@ -77,21 +80,53 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     return diag
 
 
-def campaign_geometries(campaign: Mapping[str, Any]) -> tuple[dict[str, Callable[[], Scene]], dict[str, float], dict[str, dict]]:
-    """Geometry id -> scene builder, the ids whose wind cannot turn, and each id's inflow options."""
-    builders: dict[str, Callable[[], Scene]] = {}
-    fixed: dict[str, float] = {}
-    inflows: dict[str, dict] = {}
+@dataclass
+class CampaignGeometries:
+    """A campaign's geometries: id -> scene builder, and per id its inflow options, sample count and (for
+    geometries whose wind cannot turn) fixed wind direction [deg]."""
+
+    builders: dict[str, Callable[[], Scene]] = field(default_factory=dict)
+    inflows: dict[str, dict] = field(default_factory=dict)
+    per_geometry: dict[str, int] = field(default_factory=dict)
+    fixed: dict[str, float] = field(default_factory=dict)
+
+    def add(self, gid: str, builder: Callable[[], Scene], inflow: Mapping[str, Any], count: int,
+            fixed_direction: float | None = None) -> None:
+        if gid in self.builders:
+            raise CfdError(f"the campaign names geometry {gid!r} twice")
+        self.builders[gid], self.inflows[gid], self.per_geometry[gid] = builder, dict(inflow), int(count)
+        if fixed_direction is not None:
+            self.fixed[gid] = float(fixed_direction)
+
+
+@contextmanager
+def _step_progress(total: int, enabled: bool) -> Iterator[Callable[[int, int], None] | None]:
+    """A tqdm bar over the time steps of one simulation (steps and MLUPS-like rate), or None."""
+    if not enabled:
+        yield None
+        return
+    from tqdm import tqdm
+
+    with tqdm(total=total, desc="simulate", unit="step", unit_scale=True) as bar:
+        yield lambda step, _: bar.update(step - bar.n)
+
+
+def campaign_geometries(campaign: Mapping[str, Any]) -> CampaignGeometries:
+    """The geometries a campaign config names (sections ``windtunnel``, ``osm``, ``procedural``).
+
+    ``per_geometry`` of the campaign is the default sample count; a section may set its own.
+    """
+    geos = CampaignGeometries()
+    default_count = campaign.get("per_geometry", 1)
     tunnel = campaign.get("windtunnel")
     if tunnel:
         from windplan.geometry.windtunnel import variant
 
         for name in tunnel["scenes"]:
             for seed in range(tunnel["variants"]):
-                gid = f"{name}-v{seed}"
-                builders[gid] = lambda n=name, s=seed: variant(n, s, tunnel["dx"], tuple(tunnel["extent"]))
-                fixed[gid] = 270.0  # the fans blow along +x
-                inflows[gid] = dict(tunnel.get("inflow", {}))
+                geos.add(f"{name}-v{seed}", lambda n=name, s=seed: variant(n, s, tunnel["dx"], tuple(tunnel["extent"])),
+                         tunnel.get("inflow", {}), tunnel.get("per_geometry", default_count),
+                         fixed_direction=270.0)  # the fans blow along +x
     osm = campaign.get("osm")
     if osm:
         from windplan.geometry.osm import load_buildings
@@ -99,23 +134,34 @@ def campaign_geometries(campaign: Mapping[str, Any]) -> tuple[dict[str, Callable
 
         for file in osm["files"]:
             buildings, report = load_buildings(file, **osm_load_options(osm))
-            tiles = list_tiles(buildings, osm["footprint"], extent=report.extent)[: osm["tiles_per_file"]]
+            # step = footprint: tiles that share no building, so a split by tile holds out whole areas
+            tiles = list_tiles(buildings, osm["footprint"], step=osm.get("tile_step"),
+                               extent=report.extent)[: osm["tiles_per_file"]]
             for (x, y), _, _ in tiles:
                 gid = f"{Path(file).name.split('.')[0]}@{x:.0f},{y:.0f}"
-                builders[gid] = (lambda b=buildings, r=report, c=(x, y), g=gid:
-                                 cut_tile(b, r.crs, c, osm["footprint"], osm["dx"], osm["shape"], name=g,
-                                          report=r, clip=True))
-                inflows[gid] = dict(osm.get("inflow", {}))
-    if not builders:
-        raise CfdError("the campaign names no geometries (give osm and/or windtunnel)")
-    return builders, fixed, inflows
+                geos.add(gid, lambda b=buildings, r=report, c=(x, y), g=gid:
+                         cut_tile(b, r.crs, c, osm["footprint"], osm["dx"], osm["shape"], name=g, report=r, clip=True),
+                         osm.get("inflow", {}), osm.get("per_geometry", default_count))
+    for group in campaign.get("procedural") or []:
+        from windplan.geometry.procedural import parse_geometry_id, procedural_geometry_ids, procedural_scene
+
+        first = int(group.get("first_seed", 0))
+        for gid in procedural_geometry_ids(group["families"], range(first, first + group["seeds"]), group["scale"]):
+            family, seed, scale = parse_geometry_id(gid)
+            geos.add(gid, lambda f=family, k=seed, s=scale: procedural_scene(f, k, s),
+                     group.get("inflow", {}), group.get("per_geometry", default_count),
+                     fixed_direction=group.get("fixed_direction"))
+    if not geos.builders:
+        raise CfdError("the campaign names no geometries (give windtunnel, osm and/or procedural)")
+    return geos
 
 
 def _campaign(cfg: DictConfig, solver: Solver) -> dict[str, Any]:
     campaign = OmegaConf.to_container(cfg.campaign, resolve=True)
-    builders, fixed, inflows = campaign_geometries(campaign)
-    samples = plan_samples(list(builders), campaign["per_geometry"], campaign["seed"],
-                           tuple(campaign["speed_range"]), fixed_direction=fixed)
+    geos = campaign_geometries(campaign)
+    builders, inflows = geos.builders, geos.inflows
+    samples = plan_samples(list(builders), geos.per_geometry, campaign["seed"],
+                           tuple(campaign["speed_range"]), fixed_direction=geos.fixed)
     out_dir = Path(campaign["out_dir"])
     schedule_spec = OmegaConf.to_container(cfg.schedule, resolve=True)
     version = engine_version(solver.name)
