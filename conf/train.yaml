@@ -28,7 +28,7 @@ optimized_metric: val/nl2
 synthetic: null
 
 eval:
-  split: test          # held-out split to report
+  split: test          # split(s) to report: test (unseen geometries), heldout (unseen families), or [test, heldout]
   sample: 0            # which of its samples the prediction figure shows
   baseline_samples: 256  # training samples averaged for the mean-field baselines
 

@@ -12,3 +12,6 @@ augment: true           # mirror y, negate v (a symmetry of the flow problem)
 stats_max_samples: 256
 check_finite: true      # read every array once at setup, skip NaN samples with a warning
 dx: null                # [m] keep only samples of this spacing (a campaign may mix city and tunnel)
+heldout_families: []    # geometry families held out whole (split `heldout`), e.g. [courtyards, staggered]
+heldout_geometries: []  # glob patterns of geometry ids held out too, e.g. ['helsinki_centre@3859*']
+k_transform: linear     # the network's k target: linear (k/U^2) or sqrt (sqrt(k)/U)

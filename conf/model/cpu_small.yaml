@@ -14,3 +14,4 @@ optimizer:
   _partial_: true
   lr: ${model.lr}
   weight_decay: ${model.weight_decay}
+loss_weights: null       # per-channel loss weights [u, v, w, k]; null: equal

@@ -192,3 +192,63 @@ def test_statistics_are_of_speed_scaled_targets():
     np.testing.assert_allclose(stats.mean, shape.reshape(4, -1).mean(axis=1), rtol=1e-5)
     np.testing.assert_allclose(stats.std, shape.reshape(4, -1).std(axis=1), rtol=1e-4)
     assert speed_scale_factors([0.0])[0].tolist() == [SPEED_FLOOR] * 3 + [SPEED_FLOOR**2]
+
+
+def test_heldout_families_and_geometries_never_reach_training():
+    from windplan.data.splits import heldout_geometries
+
+    ids = [f"{fam}-tunnel-s{k}" for fam in ("blocks", "towers", "courtyards", "staggered") for k in range(10)
+           for _ in range(2)]
+    families = [gid.split("-")[0] for gid in ids]
+    held = heldout_geometries(ids, ["courtyards"], families_of=families, patterns=["staggered-tunnel-s[0-4]"])
+    assert held == {f"courtyards-tunnel-s{k}" for k in range(10)} | {f"staggered-tunnel-s{k}" for k in range(5)}
+    split = split_by_geometry(ids, val=0.1, test=0.1, seed=0, heldout=held)
+    geoms = geometries_of(ids, split)
+    assert geoms["heldout"] == held and not held & (geoms["train"] | geoms["val"] | geoms["test"])
+    assert sorted(sum(split.values(), [])) == list(range(len(ids)))
+    # val and test sizes are fractions of what is not held out (50 samples -> about 5 each)
+    assert abs(len(split["val"]) - 5) <= 1
+    assert abs(len(split["test"]) - 5) <= 1
+    assert split_by_geometry(ids, val=0.1, test=0.1, seed=0)["heldout"] == []
+
+
+def test_the_datamodule_holds_out_families_and_names_unknown_ones(tmp_path):
+    from windplan.data.synthetic import write_synthetic_dataset
+
+    write_synthetic_dataset(tmp_path, n_geometries=6, speeds=(3.0,), grid=(16, 16, 8), dx=4.0)
+    dm = ShardDataModule(tmp_path, val=0, test=0, heldout_geometries=["*1", "*2"], augment=False)
+    dm.prepare_split()
+    assert {r.family for r in dm.refs} == {"synthetic"}
+    assert len(dm.split["heldout"]) == 2 and {r.geometry_id[-1] for r in dm.split["heldout"]} == {"1", "2"}
+    assert len(dm.split["train"]) == 4 and len(dm.dataset("heldout")) == 2
+    everything = ShardDataModule(tmp_path, val=0, test=0, heldout_families=["synthetic", "courtyards"])
+    with pytest.raises(DataError, match="split 'train' is empty"):
+        everything.prepare_split()
+    with pytest.raises(DataError, match=r"held-out families \['domes'\] are neither procedural families"):
+        ShardDataModule(tmp_path, val=0, test=0, heldout_families=["domes"]).prepare_split()
+
+
+@pytest.mark.parametrize("k_transform", ["linear", "sqrt"])
+def test_targets_round_trip_through_the_k_transform(k_transform):
+    from windplan.data.stats import fields_to_targets, targets_to_fields
+
+    rng = np.random.default_rng(1)
+    shape = rng.normal(1.0, 0.3, size=(4, 6, 5, 4))
+    shape[3] = np.abs(shape[3]) * 0.05
+    fluid = np.ones((6, 5, 4), dtype=bool)
+    sdf = np.ones((6, 5, 4), dtype=np.float32)
+    samples = [(sdf, (shape * np.array([u, u, u, u * u])[:, None, None, None]).astype(np.float32), fluid, u)
+               for u in (2.0, 5.0)]
+    stats = compute_stats(samples, dx=1.0, k_transform=k_transform)
+    assert stats.k_transform == k_transform and NormStats.from_dict(stats.as_dict()) == stats
+    fields = torch.from_numpy(np.stack([s[1] for s in samples]))
+    speed = torch.tensor([2.0, 5.0])
+    targets = fields_to_targets(fields, speed, stats)
+    # standardised over the training samples: mean 0, std 1 per channel
+    np.testing.assert_allclose(targets.mean(dim=(0, 2, 3, 4)).numpy(), 0.0, atol=1e-5)
+    np.testing.assert_allclose(targets.std(dim=(0, 2, 3, 4), unbiased=False).numpy(), 1.0, atol=1e-4)
+    np.testing.assert_allclose(targets_to_fields(targets, speed, stats).numpy(), fields.numpy(), rtol=1e-5, atol=1e-7)
+    if k_transform == "sqrt":  # k is the square of a velocity scale: never negative, whatever the network says
+        assert float(targets_to_fields(torch.full_like(targets, -50.0), speed, stats)[:, 3].min()) >= 0.0
+    with pytest.raises(DataError, match="unknown k transform 'log'"):
+        compute_stats(samples, dx=1.0, k_transform="log")

@@ -112,3 +112,19 @@ def test_loss_ignores_solids_and_padding(shard_dir):
     changed[batch["fluid"].expand_as(changed) == 0] = 1e3
     speed = batch["speed"]
     assert torch.equal(module._loss(pred, batch["fields"], batch["fluid"], speed), module._loss(pred, changed, batch["fluid"], speed))
+
+
+def test_loss_weights_pick_the_channels_that_count(shard_dir):
+    dm = ShardDataModule(shard_dir, multiple=4)
+    dm.setup("fit")
+    only_k = SurrogateModule(dm.stats.as_dict(), dm.dx, width=4, depth=3, emb_dim=8, loss_weights=[0, 0, 0, 1])
+    equal = SurrogateModule(dm.stats.as_dict(), dm.dx, width=4, depth=3, emb_dim=8)
+    batch = next(iter(dm.train_dataloader()))
+    speed, fluid = batch["speed"], batch["fluid"]
+    pred = equal.normalise(batch["fields"], speed)  # exact everywhere ...
+    pred[:, :3] += 1.0  # ... but wrong in u, v, w
+    assert float(equal._loss(pred, batch["fields"], fluid, speed)) > 0.5
+    assert float(only_k._loss(pred, batch["fields"], fluid, speed)) == pytest.approx(0.0, abs=1e-9)
+    for bad in ([1, 1, 1], [1, 1, 1, -1], [0, 0, 0, 0]):
+        with pytest.raises(ValueError, match="loss_weights must be 4 numbers >= 0"):
+            SurrogateModule(dm.stats.as_dict(), dm.dx, width=4, depth=3, emb_dim=8, loss_weights=bad)

@@ -14,7 +14,7 @@ from torch.utils.data import DataLoader
 
 from windplan.data.dataset import SampleRef, ShardDataset, Skipped, index_shards
 from windplan.data.errors import DataError
-from windplan.data.splits import SPLITS, geometries_of, split_by_geometry
+from windplan.data.splits import SPLITS, geometries_of, heldout_geometries, split_by_geometry
 from windplan.data.stats import NormStats, compute_stats
 from windplan.data.transforms import padded_shape
 
@@ -54,6 +54,14 @@ class ShardDataModule(L.LightningDataModule):
         Statistics to use instead of computing them (evaluation of a trained model).
     dx
         Keep only the samples of this grid spacing [m] (None: the directory must hold one).
+    heldout_families
+        Geometry families (:func:`windplan.geometry.procedural.family_of`: a procedural family,
+        ``osm``, ``scenario1-variant``...) that go whole to the ``heldout`` split, never trained on.
+    heldout_geometries
+        Glob patterns of geometry ids that go to the ``heldout`` split too (e.g. the map tiles
+        of one district).
+    k_transform
+        How the network sees k (:data:`windplan.data.stats.K_TRANSFORMS`), stored with the statistics.
     """
 
     def __init__(
@@ -72,6 +80,9 @@ class ShardDataModule(L.LightningDataModule):
         check_finite: bool = True,
         stats: NormStats | dict[str, Any] | None = None,
         dx: float | None = None,
+        heldout_families: Sequence[str] = (),
+        heldout_geometries: Sequence[str] = (),
+        k_transform: str = "linear",
     ) -> None:
         super().__init__()
         self.data_dir = Path(data_dir)
@@ -89,6 +100,9 @@ class ShardDataModule(L.LightningDataModule):
         self.grid: tuple[int, int, int] | None = None
         self.dx: float | None = None
         self.dx_request = None if dx is None else float(dx)
+        self.heldout_families = [str(f) for f in heldout_families or ()]
+        self.heldout_patterns = [str(p) for p in heldout_geometries or ()]
+        self.k_transform = str(k_transform)
 
     # --- indexing and splitting ----------------------------------------------------------
     def prepare_split(self) -> None:
@@ -98,7 +112,17 @@ class ShardDataModule(L.LightningDataModule):
             return
         self.refs, self.skipped = index_shards(self.data_dir, check_finite=self.check_finite, dx=self.dx_request)
         ids = [r.geometry_id for r in self.refs]
-        idx = split_by_geometry(ids, val=self.val, test=self.test, seed=self.seed)
+        if self.heldout_families:
+            from windplan.geometry.procedural import FAMILIES
+
+            known = set(FAMILIES) | {r.family for r in self.refs}
+            unknown = [f for f in self.heldout_families if f not in known]
+            if unknown:
+                raise DataError(f"held-out families {unknown} are neither procedural families nor in {self.data_dir} "
+                                f"(it holds {sorted({r.family for r in self.refs})})")
+        held = heldout_geometries(ids, self.heldout_families, families_of=[r.family for r in self.refs],
+                                  patterns=self.heldout_patterns)
+        idx = split_by_geometry(ids, val=self.val, test=self.test, seed=self.seed, heldout=held)
         self.split = {name: [self.refs[i] for i in idx[name]] for name in SPLITS}
         geoms = geometries_of(ids, idx)
         self.dx = self.refs[0].dx
@@ -121,7 +145,7 @@ class ShardDataModule(L.LightningDataModule):
             pick = np.sort(np.random.default_rng(self.seed).choice(len(train), self.stats_max_samples, replace=False))
             train = [train[i] for i in pick]
         ds = ShardDataset(train, self.grid, augment=False)  # type: ignore[arg-type]
-        stats = compute_stats(ds.iter_model_frame(), dx=self.dx)  # type: ignore[arg-type]
+        stats = compute_stats(ds.iter_model_frame(), dx=self.dx, k_transform=self.k_transform)  # type: ignore[arg-type]
         log.info("normalisation statistics from %d training samples: %s", stats.n_samples, stats)
         return stats
 

@@ -8,9 +8,9 @@ is in physical units; the LightningModule normalises with the statistics it carr
 
 from __future__ import annotations
 
-import math
-
+import json
 import logging
+import math
 import os
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
@@ -25,6 +25,7 @@ from windplan.cfd.shards import ARRAYS, SAMPLE_ATTRS, SCHEMA, SCHEMA_VERSION, Sh
 from windplan.data.errors import DataError
 from windplan.data.frames import model_frame_sample
 from windplan.data.transforms import fit_grid, mirror_y
+from windplan.geometry.procedural import family_of
 
 log = logging.getLogger(__name__)
 
@@ -41,6 +42,7 @@ class SampleRef:
     dx: float
     grid: tuple[int, int, int]
     origin: tuple[float, float, float]
+    family: str = "unknown"  # the geometry's family (windplan.geometry.procedural.family_of)
 
     @property
     def label(self) -> str:
@@ -86,10 +88,15 @@ def _ref_of(group: Any, path: Path) -> SampleRef:
     speed = float(attrs["speed"])
     if not np.isfinite(speed) or speed < 0:
         raise ShardError(f"{where}: speed {speed} is not a finite number >= 0")
+    try:
+        family = family_of(json.loads(attrs["geometry_source"]))
+    except (TypeError, ValueError, KeyError, AttributeError):
+        family = "unknown"
     return SampleRef(shard=path, sample_id=sid, geometry_id=str(attrs["geometry_id"]), speed=speed,
                      wind_from_deg=float(attrs["wind_from_deg"]), dx=float(attrs["dx"]),
                      grid=tuple(int(n) for n in grid),  # type: ignore[arg-type]
-                     origin=tuple(float(v) for v in np.asarray(attrs["origin"]).ravel()))  # type: ignore[arg-type]
+                     origin=tuple(float(v) for v in np.asarray(attrs["origin"]).ravel()),  # type: ignore[arg-type]
+                     family=family)
 
 
 def index_shards(directory: str | os.PathLike[str], check_finite: bool = True, dx: float | None = None) -> tuple[list[SampleRef], list[Skipped]]:

@@ -1,15 +1,22 @@
-"""Dataset splits grouped by geometry, so no building layout is seen in training and evaluation."""
+"""Dataset splits grouped by geometry, so no building layout is seen in training and evaluation.
+
+Besides train / val / test (whole geometries drawn at random), a ``heldout`` split takes
+whole *families* of geometries (e.g. every courtyard layout) and chosen geometries (e.g. the
+map tiles of one district) out of the data before the others are drawn: the test of
+generalisation to shapes of a kind the model never saw.
+"""
 
 from __future__ import annotations
 
+import fnmatch
 from collections import Counter
-from collections.abc import Mapping, Sequence
+from collections.abc import Collection, Mapping, Sequence
 
 import numpy as np
 
 from windplan.data.errors import DataError
 
-SPLITS: tuple[str, str, str] = ("train", "val", "test")
+SPLITS: tuple[str, ...] = ("train", "val", "test", "heldout")
 
 
 def _target(size: float | int, total: int, name: str) -> int:
@@ -23,10 +30,20 @@ def _target(size: float | int, total: int, name: str) -> int:
     return int(size)
 
 
+def heldout_geometries(geometry_ids: Sequence[str], families: Sequence[str], *, families_of: Sequence[str],
+                       patterns: Sequence[str] = ()) -> set[str]:
+    """The geometry ids that belong in the ``heldout`` split: those of a sample whose family is in
+    ``families`` (``families_of[i]`` is sample ``i``'s), and those matching a glob in ``patterns``."""
+    held = {g for g, f in zip(geometry_ids, families_of) if f in set(families)}
+    held |= {g for g in geometry_ids if any(fnmatch.fnmatchcase(g, p) for p in patterns)}
+    return held
+
+
 def split_by_geometry(
     geometry_ids: Sequence[str], val: float | int = 0.1, test: float | int = 0.1, seed: int = 0,
+    heldout: Collection[str] = (),
 ) -> dict[str, list[int]]:
-    """Assign whole geometries to train / val / test; return the sample indices of each split.
+    """Assign whole geometries to train / val / test / heldout; return the sample indices of each split.
 
     Parameters
     ----------
@@ -34,24 +51,28 @@ def split_by_geometry(
         The ``geometry_id`` of each sample.
     val, test
         Size of the validation and test splits: a fraction of the samples in [0, 1) or a
-        number of samples (the paper's 256 and 64). Splits are filled with whole geometries
-        in a seeded random order, test first, stopping at the count closest to the target;
-        a non-zero target gets at least one geometry, and at least one stays for
-        training. The rest is the training split.
+        number of samples (the paper's 256 and 64), counted among the samples that are not
+        held out. Splits are filled with whole geometries in a seeded random order, test
+        first, stopping at the count closest to the target; a non-zero target gets at least
+        one geometry, and at least one stays for training. The rest is the training split.
     seed
         Seed of the geometry order; the same ids and seed always give the same split.
+    heldout
+        Geometry ids that go to the ``heldout`` split whatever the draw (see
+        :func:`heldout_geometries`); ids not in ``geometry_ids`` are ignored.
 
     Raises
     ------
     DataError
         If the training split, or a split asked for with a non-zero size, ends up empty.
     """
-    counts = Counter(geometry_ids)
+    held = set(heldout)
+    counts = Counter(g for g in geometry_ids if g not in held)
     order = sorted(counts)
     rng = np.random.default_rng(seed)
     order = [order[i] for i in rng.permutation(len(order))]
-    total = len(geometry_ids)
-    assigned: dict[str, str] = {}
+    total = sum(counts.values())
+    assigned: dict[str, str] = {g: "heldout" for g in held}
     pos = 0
     for name, size in (("test", test), ("val", val)):
         want = _target(size, total, name)
@@ -65,8 +86,8 @@ def split_by_geometry(
             have += n
             pos += 1
         if want > 0 and have == 0:
-            raise DataError(f"split {name!r} is empty: {len(order)} geometries are not enough for "
-                            f"train, val and test ({name}={size!r}); add geometries or set {name}=0")
+            raise DataError(f"split {name!r} is empty: {len(order)} geometries (not held out) are not enough "
+                            f"for train, val and test ({name}={size!r}); add geometries or set {name}=0")
     for gid in order[pos:]:
         assigned[gid] = "train"
     out: dict[str, list[int]] = {name: [] for name in SPLITS}

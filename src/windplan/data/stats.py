@@ -5,12 +5,13 @@ They travel inside every checkpoint as plain floats and lists (so that
 normalised values:
 
     sdf_n = sdf / sdf_scale,   height_n = z / height_scale,   speed_n = speed / speed_scale,
-    target_n[c] = (target[c] / s_c(U) - mean[c]) / std[c]     (c in u, v, w, k)
+    target_n[c] = (T_c(target[c] / s_c(U)) - mean[c]) / std[c]     (c in u, v, w, k)
 
 with the **incident-speed scaling** s_c(U) = max(U, SPEED_FLOOR) for the velocities and its
 square for k: at these Reynolds numbers bluff-body flow scales with the incident speed, so
 the network learns the speed-free shape of the flow and FiLM only the residual effect of
 speed (the "mean field scaled by speed" baseline is this scaling applied to the training mean).
+``T_c`` is the identity except for k under ``k_transform = "sqrt"`` (:data:`K_TRANSFORMS`).
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ from dataclasses import asdict, dataclass, field
 from typing import Any
 
 import numpy as np
+import torch
 
 from windplan.conventions import FIELD_CHANNELS
 from windplan.data.errors import DataError
@@ -28,11 +30,45 @@ from windplan.data.errors import DataError
 SPEED_FLOOR = 0.1
 
 
+#: How k is presented to the network after the speed scaling: ``linear`` (k / U^2) or ``sqrt``
+#: (sqrt(k) / U, a velocity scale: k is concentrated in thin shear layers and wakes, its square
+#: root is much less skewed).
+K_TRANSFORMS = ("linear", "sqrt")
+
+
 def speed_scale_factors(speed: Any, channels: tuple[str, ...] | list[str] = FIELD_CHANNELS) -> np.ndarray:
     """Per-channel factors ``(B, C)`` of the incident-speed scaling for speeds ``(B,)`` [m/s]:
     ``max(U, SPEED_FLOOR)`` for u, v, w and its square for k."""
     u = np.maximum(np.asarray(speed, dtype=np.float64).reshape(-1), SPEED_FLOOR)
     return np.stack([u**2 if c == "k" else u for c in channels], axis=1)
+
+
+def _factors(speed: torch.Tensor, like: torch.Tensor, channels: list[str]) -> torch.Tensor:
+    f = speed_scale_factors(speed.detach().cpu().numpy(), channels)
+    return torch.as_tensor(f, dtype=like.dtype, device=like.device).view(*f.shape, *([1] * (like.ndim - 2)))
+
+
+def fields_to_targets(fields: torch.Tensor, speed: torch.Tensor, stats: NormStats) -> torch.Tensor:
+    """Physical fields ``(B, C, ...)`` (u, v, w [m/s], k [m^2/s^2]) at incident speeds ``(B,)`` [m/s] to the
+    network's normalised targets: speed-scaled, k transformed (:data:`K_TRANSFORMS`), standardised."""
+    x = fields / _factors(speed, fields, stats.channels)
+    if stats.k_transform == "sqrt" and "k" in stats.channels:
+        k = stats.channels.index("k")
+        x = torch.cat([x[:, :k], torch.sqrt(x[:, k:k + 1].clamp_min(0.0)), x[:, k + 1:]], dim=1)
+    mean = torch.as_tensor(stats.mean, dtype=x.dtype, device=x.device).view(1, -1, *([1] * (x.ndim - 2)))
+    std = torch.as_tensor(stats.std, dtype=x.dtype, device=x.device).view(1, -1, *([1] * (x.ndim - 2)))
+    return (x - mean) / std
+
+
+def targets_to_fields(targets: torch.Tensor, speed: torch.Tensor, stats: NormStats) -> torch.Tensor:
+    """Inverse of :func:`fields_to_targets` (k comes back >= 0 under the ``sqrt`` transform)."""
+    mean = torch.as_tensor(stats.mean, dtype=targets.dtype, device=targets.device).view(1, -1, *([1] * (targets.ndim - 2)))
+    std = torch.as_tensor(stats.std, dtype=targets.dtype, device=targets.device).view(1, -1, *([1] * (targets.ndim - 2)))
+    x = targets * std + mean
+    if stats.k_transform == "sqrt" and "k" in stats.channels:
+        k = stats.channels.index("k")
+        x = torch.cat([x[:, :k], torch.square(x[:, k:k + 1].clamp_min(0.0)), x[:, k + 1:]], dim=1)
+    return x * _factors(speed, x, stats.channels)
 
 
 @dataclass(frozen=True)
@@ -67,6 +103,11 @@ class NormStats:
     speed_max: float
     n_samples: int
     channels: list[str] = field(default_factory=lambda: list(FIELD_CHANNELS))
+    k_transform: str = "linear"
+
+    def __post_init__(self) -> None:
+        if self.k_transform not in K_TRANSFORMS:
+            raise DataError(f"unknown k transform {self.k_transform!r}; choose one of {K_TRANSFORMS}")
 
     def as_dict(self) -> dict[str, Any]:
         """Plain data (floats, ints, lists of them, strings) for a checkpoint."""
@@ -80,7 +121,8 @@ class NormStats:
                       sdf_scale=float(values["sdf_scale"]), height_scale=float(values["height_scale"]),
                       speed_scale=float(values["speed_scale"]), speed_min=float(values["speed_min"]),
                       speed_max=float(values["speed_max"]), n_samples=int(values["n_samples"]),
-                      channels=[str(c) for c in values["channels"]])
+                      channels=[str(c) for c in values["channels"]],
+                      k_transform=str(values.get("k_transform", "linear")))  # older checkpoints: linear
         except (KeyError, TypeError, ValueError) as exc:
             raise DataError(f"normalisation statistics are incomplete or malformed: {exc!r}") from None
         if len(out.mean) != len(out.channels) or len(out.std) != len(out.channels):
@@ -91,13 +133,18 @@ class NormStats:
         return out
 
 
-def compute_stats(samples: Iterable[tuple[np.ndarray, np.ndarray, np.ndarray, float]], dx: float) -> NormStats:
+def compute_stats(samples: Iterable[tuple[np.ndarray, np.ndarray, np.ndarray, float]], dx: float,
+                  k_transform: str = "linear") -> NormStats:
     """Statistics of model-frame samples ``(sdf, fields, fluid, speed)``, accumulated in float64.
 
     ``sdf`` and ``fluid`` are ``(nx, ny, nz)``, ``fields`` ``(4, nx, ny, nz)``, ``speed`` [m/s].
-    Targets are divided by :func:`speed_scale_factors` first. A channel that is constant over
-    the fluid cells (e.g. all speeds 0) gets std 1, so that normalising never divides by zero.
+    Targets are divided by :func:`speed_scale_factors` first (and k transformed by
+    ``k_transform``). A channel that is constant over the fluid cells (e.g. all speeds 0)
+    gets std 1, so that normalising never divides by zero.
     """
+    if k_transform not in K_TRANSFORMS:
+        raise DataError(f"unknown k transform {k_transform!r}; choose one of {K_TRANSFORMS}")
+    k_index = FIELD_CHANNELS.index("k")
     n = 0
     cells = 0
     s1 = np.zeros(len(FIELD_CHANNELS))
@@ -107,6 +154,8 @@ def compute_stats(samples: Iterable[tuple[np.ndarray, np.ndarray, np.ndarray, fl
     height = 0.0
     for sdf, fields, fluid, speed in samples:
         vals = fields[:, fluid].astype(np.float64) / speed_scale_factors(speed)[0][:, None]
+        if k_transform == "sqrt":
+            vals[k_index] = np.sqrt(np.maximum(vals[k_index], 0.0))
         d = sdf[fluid].astype(np.float64)
         cells += vals.shape[1]
         s1 += vals.sum(axis=1)
@@ -127,4 +176,4 @@ def compute_stats(samples: Iterable[tuple[np.ndarray, np.ndarray, np.ndarray, fl
     return NormStats(mean=[float(v) for v in mean], std=[float(v) for v in std],
                      sdf_scale=sdf_std if sdf_std > 1e-6 else float(dx), height_scale=float(height),
                      speed_scale=speed_max if speed_max > 0 else 1.0, speed_min=min(speeds),
-                     speed_max=speed_max, n_samples=n)
+                     speed_max=speed_max, n_samples=n, k_transform=k_transform)

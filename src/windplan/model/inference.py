@@ -27,7 +27,7 @@ import torch
 
 from windplan.conventions import FIELD_CHANNELS
 from windplan.data.errors import DataError
-from windplan.data.stats import NormStats, speed_scale_factors
+from windplan.data.stats import NormStats, targets_to_fields
 from windplan.data.transforms import fit_grid, padded_shape, unfit_grid
 from windplan.geometry.rotation import fields_to_world, to_model_frame
 from windplan.geometry.scene import Scene
@@ -118,11 +118,7 @@ class Surrogate:
         s = torch.tensor([float(speed)], device=self.device)
         x = normalise_inputs(x, self.dx, self.stats).contiguous(memory_format=self.memory_format)
         pred_n = self.net(x, s / self.stats.speed_scale)
-        mean = torch.tensor(self.stats.mean, device=self.device).view(1, -1, 1, 1, 1)
-        std = torch.tensor(self.stats.std, device=self.device).view(1, -1, 1, 1, 1)
-        factors = torch.as_tensor(speed_scale_factors([float(speed)], list(self.channels)), dtype=mean.dtype,
-                                  device=self.device).view(1, -1, 1, 1, 1)
-        pred = ((pred_n * std + mean) * factors)[0].float().cpu().numpy()
+        pred = targets_to_fields(pred_n.float(), s, self.stats)[0].cpu().numpy()
         return unfit_grid(pred, sdf.shape)
 
     def predict(self, scene: Scene, speed: float, wind_from_deg: float) -> np.ndarray:

@@ -18,7 +18,7 @@ import torch
 
 from windplan import __version__
 from windplan.conventions import FIELD_CHANNELS
-from windplan.data.stats import NormStats, speed_scale_factors
+from windplan.data.stats import NormStats, fields_to_targets, targets_to_fields
 from windplan.model.film_unet import FilmUNet
 from windplan.model.metrics import normalised_l2
 from windplan.model.schema import CHECKPOINT_FORMAT, CHECKPOINT_KEY, normalise_inputs
@@ -49,6 +49,9 @@ class SurrogateModule(L.LightningModule):
     plateau_patience
         Halve the learning rate after this many epochs without a better ``val/nl2``
         (None: constant learning rate).
+    loss_weights
+        Per-channel weights of the loss (None: equal); the loss of normalised targets already
+        gives each channel the weight of its own variance.
     image_every_n_epochs
         Log target / prediction slices of the first validation sample to W&B this often.
     """
@@ -68,6 +71,7 @@ class SurrogateModule(L.LightningModule):
         optimizer: OptimizerFactory | None = None,
         plateau_patience: int | None = None,
         image_every_n_epochs: int = 1,
+        loss_weights: Sequence[float] | None = None,
     ) -> None:
         super().__init__()
         # Config containers (a Hydra DictConfig) are turned into builtins, which a weights-only load accepts.
@@ -77,16 +81,18 @@ class SurrogateModule(L.LightningModule):
                                    "emb_dim": int(emb_dim), "max_width": max_width, "max_groups": int(max_groups),
                                    "channels": channels, "lr": float(lr), "weight_decay": float(weight_decay),
                                    "plateau_patience": plateau_patience,
-                                   "image_every_n_epochs": int(image_every_n_epochs)})
+                                   "image_every_n_epochs": int(image_every_n_epochs),
+                                   "loss_weights": None if loss_weights is None else [float(w) for w in loss_weights]})
         self.stats = NormStats.from_dict(stats)
         if self.stats.channels != channels:
             raise ValueError(f"statistics are for channels {self.stats.channels}, the model for {channels}")
         self.net = FilmUNet(in_channels=2, out_channels=len(channels), width=width, depth=depth, emb_dim=emb_dim,
                             max_width=max_width, max_groups=max_groups)
         self.optimizer_factory = optimizer
-        # Statistics as buffers follow the module across devices; the hyper-parameters stay the source of truth.
-        self.register_buffer("mean", torch.tensor(self.stats.mean).view(1, -1, 1, 1, 1), persistent=False)
-        self.register_buffer("std", torch.tensor(self.stats.std).view(1, -1, 1, 1, 1), persistent=False)
+        weights = torch.ones(len(channels)) if loss_weights is None else torch.tensor([float(w) for w in loss_weights])
+        if weights.shape != (len(channels),) or not bool(torch.all(weights >= 0)) or float(weights.sum()) <= 0:
+            raise ValueError(f"loss_weights must be {len(channels)} numbers >= 0, not all 0; got {loss_weights!r}")
+        self.register_buffer("loss_weights", (weights / weights.mean()).view(1, -1, 1, 1, 1), persistent=False)
         self._image_batch: dict[str, torch.Tensor] | None = None
 
     # --- the model in physical units -----------------------------------------------------
@@ -99,21 +105,18 @@ class SurrogateModule(L.LightningModule):
         x = normalise_inputs(sdf, self.hparams.dx, self.stats)
         return self.net(x, speed / self.stats.speed_scale)
 
-    def _speed_factors(self, speed: torch.Tensor) -> torch.Tensor:
-        factors = speed_scale_factors(speed.detach().cpu().numpy(), list(self.hparams.channels))
-        return torch.as_tensor(factors, dtype=self.mean.dtype, device=self.mean.device).view(*factors.shape, 1, 1, 1)
-
     def denormalise(self, pred: torch.Tensor, speed: torch.Tensor) -> torch.Tensor:
         """Normalised ``(B, C, ...)`` at incident speeds ``(B,)`` [m/s] -> physical units (u, v, w [m/s], k [m^2/s^2])."""
-        return (pred * self.std + self.mean) * self._speed_factors(speed)
+        return targets_to_fields(pred, speed, self.stats)
 
     def normalise(self, fields: torch.Tensor, speed: torch.Tensor) -> torch.Tensor:
-        return (fields / self._speed_factors(speed) - self.mean) / self.std
+        return fields_to_targets(fields, speed, self.stats)
 
     # --- steps ---------------------------------------------------------------------------
     def _loss(self, pred_n: torch.Tensor, fields: torch.Tensor, fluid: torch.Tensor, speed: torch.Tensor) -> torch.Tensor:
-        """Mean squared error of the normalised targets over fluid cells (padding and solids excluded)."""
-        err = torch.square(pred_n - self.normalise(fields, speed)) * fluid
+        """Mean squared error of the normalised targets over fluid cells (padding and solids excluded), each
+        channel weighted by ``loss_weights`` (normalised to a mean of 1)."""
+        err = torch.square(pred_n - self.normalise(fields, speed)) * fluid * self.loss_weights
         return err.sum() / (fluid.sum().clamp_min(1.0) * pred_n.shape[1])
 
     def training_step(self, batch: dict[str, Any], batch_idx: int) -> torch.Tensor:

@@ -92,7 +92,7 @@ def evaluate(surrogate: Surrogate, datamodule: Any, split: str = "test", figure_
                       "train_mean": unfit_grid(mean, ref.grid) * fluid,
                       "scaled_mean": unfit_grid(per_speed, ref.grid) * ref.speed**power * fluid}
         for name, p in candidates.items():
-            rows.append({"sample": ref.label, "speed": ref.speed, "predictor": name,
+            rows.append({"sample": ref.label, "family": ref.family, "speed": ref.speed, "predictor": name,
                          **_nl2_row(p.astype(np.float32), target, fluid, channels)})
         if out_dir is not None and i == figure_sample:
             from windplan.model.plots import prediction_figure
@@ -101,11 +101,20 @@ def evaluate(surrogate: Surrogate, datamodule: Any, split: str = "test", figure_
                                     title=f"{ref.label}, U = {ref.speed:.2f} m/s (model frame)")
             fig.savefig(out_dir / "prediction.png", dpi=110)
     keys = ["nl2", *(f"nl2_{c}" for c in channels)]
+
+    def means(predictor: str, family: str | None = None) -> dict[str, float]:
+        vals = np.array([[r[k] for k in keys] for r in rows
+                         if r["predictor"] == predictor and family in (None, r["family"])], dtype=float)
+        return {k: (float(np.nanmean(vals[:, j])) if np.isfinite(vals[:, j]).any() else float("nan"))
+                for j, k in enumerate(keys)}
+
     summary: dict[str, Any] = {"split": split, "n_samples": len(refs)}
     for name in ("model", *BASELINES):
-        vals = np.array([[r[k] for k in keys] for r in rows if r["predictor"] == name], dtype=float)
-        summary[name] = {k: (float(np.nanmean(vals[:, j])) if np.isfinite(vals[:, j]).any() else float("nan"))
-                         for j, k in enumerate(keys)}
+        summary[name] = means(name)
+    # per geometry family: where a model generalises and where not
+    summary["families"] = {fam: {"n_samples": sum(r.family == fam for r in refs), "model": means("model", fam),
+                                 "scaled_mean": means("scaled_mean", fam)}
+                           for fam in sorted({r.family for r in refs})}
     if out_dir is not None:
         (out_dir / "eval.json").write_text(json.dumps(summary, indent=2))
         with open(out_dir / "per_sample.csv", "w", newline="") as fh:
@@ -117,6 +126,10 @@ def evaluate(surrogate: Surrogate, datamodule: Any, split: str = "test", figure_
                  "|---|" + "---|" * len(keys)]
         lines += [f"| {name} | " + " | ".join(f"{summary[name][k]:.4f}" for k in keys) + " |"
                   for name in ("model", *BASELINES)]
+        lines += ["", "Per geometry family (model / speed-scaled mean baseline, overall nl2):", "",
+                  "| family | samples | " + " | ".join(keys) + " | baseline nl2 |", "|---|---|" + "---|" * (len(keys) + 1)]
+        lines += [f"| {fam} | {v['n_samples']} | " + " | ".join(f"{v['model'][k]:.4f}" for k in keys)
+                  + f" | {v['scaled_mean']['nl2']:.4f} |" for fam, v in summary["families"].items()]
         (out_dir / "eval.md").write_text("\n".join(lines) + "\n")
     return summary
 
@@ -140,8 +153,20 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     if not np.isclose(datamodule.dx, surrogate.dx):
         raise ValueError(f"{cfg.ckpt_path} was trained at {surrogate.dx} m but {cfg.data.data_dir} has "
                          f"{datamodule.dx} m cells")
-    summary = evaluate(surrogate, datamodule, split=cfg.eval.split, figure_sample=cfg.eval.sample,
+    splits = cfg.eval.split
+    if isinstance(splits, str):
+        return _evaluate_split(surrogate, datamodule, cfg, splits, out)
+    # several splits (e.g. [test, heldout]): one sub-directory each, and all summaries in eval.json
+    summaries = {}
+    for split in splits:
+        (out / split).mkdir(exist_ok=True)
+        summaries[split] = _evaluate_split(surrogate, datamodule, cfg, split, out / split)
+    (out / "eval.json").write_text(json.dumps(summaries, indent=2))
+    return summaries
+
+
+def _evaluate_split(surrogate: Surrogate, datamodule: Any, cfg: DictConfig, split: str, out: Path) -> dict[str, Any]:
+    summary = evaluate(surrogate, datamodule, split=split, figure_sample=cfg.eval.sample,
                        baseline_samples=cfg.eval.baseline_samples, out_dir=out)
-    log.info("held-out %s: %s", cfg.eval.split,
-             {name: round(summary[name]["nl2"], 4) for name in ("model", *BASELINES)})
+    log.info("%s split: %s", split, {name: round(summary[name]["nl2"], 4) for name in ("model", *BASELINES)})
     return summary
