@@ -146,6 +146,45 @@ def test_a_single_run_reports_progress_and_fails_loudly(solver, monkeypatch):
         solver.solve(_scene("g0"), Inflow(3.0), SCHEDULE)
 
 
+TERMINABLE = """
+import sys
+import numpy as np
+from windplan.cfd.campaign import plan_samples, run_campaign
+from windplan.cfd.schedule import Schedule
+from windplan.cfd.solver import make_solver
+from windplan.geometry import Scene
+
+def scene(gid):
+    print("scene", gid, flush=True)
+    occ = np.zeros((32, 16, 16), dtype=bool)
+    occ[8:12, 6:10, :4] = True
+    return Scene(occ, 4.0, name=gid)
+
+plan = plan_samples(["g0", "g1", "g2"], 2, seed=2)
+run_campaign(plan, scene, make_solver("lbmpy", buffer_cells=4, threads=1), Schedule(400, 200, 10, check_every=200),
+             sys.argv[1], shard_size=100, progress=False)
+"""
+
+
+def test_sigterm_flushes_the_finished_samples(tmp_path):
+    import signal
+    import subprocess
+    import sys
+
+    script = tmp_path / "terminable.py"
+    script.write_text(TERMINABLE)
+    out = tmp_path / "campaign"
+    proc = subprocess.Popen([sys.executable, str(script), str(out)], stdout=subprocess.PIPE, text=True)
+    for line in proc.stdout:  # the second geometry starts: both samples of the first are finished, none flushed
+        if line.strip() == "scene g1":
+            break
+    assert not out.exists() or list_shards(out) == []
+    proc.send_signal(signal.SIGTERM)
+    assert proc.wait(timeout=120) != 0
+    done, _ = finished_ids(out)
+    assert {"g0-000", "g0-001"} <= done and len(done) <= 3
+
+
 KILLABLE = """
 import sys
 import numpy as np

@@ -20,9 +20,12 @@ from __future__ import annotations
 
 import json
 import logging
+import signal
+import threading
 import time
 import zlib
-from collections.abc import Callable, Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
+from contextlib import contextmanager
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -217,34 +220,54 @@ def run_campaign(
             buffer.clear()
 
     scene_cache: dict[str, Scene] = {}
-    try:
-        for spec in _progress(todo, progress):
-            if spec.geometry_id not in scene_cache:
-                scene_cache.clear()
-                scene_cache[spec.geometry_id] = scene_for(spec.geometry_id)
-            scene = scene_cache[spec.geometry_id]
-            inflow = Inflow(speed=spec.speed, wind_from_deg=spec.wind_from_deg, **dict(inflow_options or {}))
-            result = solver.solve(scene, inflow, schedule, seed=spec.seed)
-            diag = result.diagnostics
-            if not result.stable:
-                summary.rejected += 1
-                summary.rejections[spec.sample_id] = diag.reason
-                log.warning("rejected %s: %s", spec.sample_id, diag.reason)
-                with open(out / REJECTED_LOG, "a") as fh:
-                    fh.write(json.dumps({"sample_id": spec.sample_id, "reason": diag.reason,
-                                         "spec": asdict(spec), "diagnostics": diag.as_dict()}, default=str) + "\n")
-                continue
-            buffer.append(sample_from_result(spec.sample_id, spec.geometry_id, result, spec.seed, engine_version))
-            summary.accepted += 1
-            if len(buffer) >= shard_size:
-                flush()
-    except BaseException as exc:
-        # Ctrl-C, or an engine failure (EngineFailure: a bug, out of memory): keep what is finished, then
-        # stop loudly. The failed sample is not recorded anywhere, so the next resume runs it again.
-        why = "interrupted" if isinstance(exc, KeyboardInterrupt) else f"stopped by {type(exc).__name__}"
-        log.warning("%s: writing the %d finished samples before stopping", why, len(buffer))
-        flush()
-        raise
+    with _terminate_as_interrupt():
+        try:
+            for spec in _progress(todo, progress):
+                if spec.geometry_id not in scene_cache:
+                    scene_cache.clear()
+                    scene_cache[spec.geometry_id] = scene_for(spec.geometry_id)
+                scene = scene_cache[spec.geometry_id]
+                inflow = Inflow(speed=spec.speed, wind_from_deg=spec.wind_from_deg, **dict(inflow_options or {}))
+                result = solver.solve(scene, inflow, schedule, seed=spec.seed)
+                diag = result.diagnostics
+                if not result.stable:
+                    summary.rejected += 1
+                    summary.rejections[spec.sample_id] = diag.reason
+                    log.warning("rejected %s: %s", spec.sample_id, diag.reason)
+                    with open(out / REJECTED_LOG, "a") as fh:
+                        fh.write(json.dumps({"sample_id": spec.sample_id, "reason": diag.reason,
+                                             "spec": asdict(spec), "diagnostics": diag.as_dict()}, default=str) + "\n")
+                    continue
+                buffer.append(sample_from_result(spec.sample_id, spec.geometry_id, result, spec.seed, engine_version))
+                summary.accepted += 1
+                if len(buffer) >= shard_size:
+                    flush()
+        except BaseException as exc:
+            # Ctrl-C, or an engine failure (EngineFailure: a bug, out of memory): keep what is finished, then
+            # stop loudly. The failed sample is not recorded anywhere, so the next resume runs it again.
+            why = "interrupted" if isinstance(exc, KeyboardInterrupt) else f"stopped by {type(exc).__name__}"
+            log.warning("%s: writing the %d finished samples before stopping", why, len(buffer))
+            flush()
+            raise
     flush()
     summary.wall_time_s = round(time.perf_counter() - t_start, 2)
     return summary
+
+
+@contextmanager
+def _terminate_as_interrupt() -> Iterator[None]:
+    """SIGTERM (what a batch scheduler or ``kill`` sends before killing) acts like Ctrl-C while a campaign
+    runs, so that finished samples are flushed; the previous handler comes back afterwards."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def interrupt(signum: int, frame: Any) -> None:
+        raise KeyboardInterrupt(f"signal {signum}")
+
+    previous = signal.signal(signal.SIGTERM, interrupt)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
