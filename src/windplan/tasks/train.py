@@ -47,7 +47,8 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     Training fits ``cfg.model`` on ``cfg.data`` with ``cfg.trainer``, then (with
     ``test_after_fit``) tests the best checkpoint on the held-out split. Writes into
     ``cfg.paths.output_dir``: ``checkpoints/best.ckpt`` and ``last.ckpt`` (self-describing,
-    see :func:`windplan.model.load_surrogate`), logger output and ``metrics.json``.
+    see :func:`windplan.model.load_surrogate`), ``surrogate.pt`` (the best checkpoint without optimizer
+    state: the file to ship), logger output and ``metrics.json``.
 
     Returns
     -------
@@ -87,5 +88,9 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     result: dict[str, Any] = dict(metrics, best_model_path=str(best))
     if trainer.is_global_zero:
         (out / "metrics.json").write_text(json.dumps(result, indent=2))
+        if best:  # the file plan.py ships: description and weights, no optimizer state
+            from windplan.model.inference import load_surrogate
+
+            result["surrogate_path"] = str(load_surrogate(best).save(out / "surrogate.pt"))
     log.info("metrics: %s; best checkpoint %s", {k: round(v, 4) for k, v in metrics.items()}, best)
     return result
