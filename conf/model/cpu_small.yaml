@@ -15,3 +15,4 @@ optimizer:
   lr: ${model.lr}
   weight_decay: ${model.weight_decay}
 loss_weights: null       # per-channel loss weights [u, v, w, k]; null: equal
+loss: mse                # mse (normalised targets) or relative (the per-sample, per-channel nl2 squared)

@@ -128,3 +128,22 @@ def test_loss_weights_pick_the_channels_that_count(shard_dir):
     for bad in ([1, 1, 1], [1, 1, 1, -1], [0, 0, 0, 0]):
         with pytest.raises(ValueError, match="loss_weights must be 4 numbers >= 0"):
             SurrogateModule(dm.stats.as_dict(), dm.dx, width=4, depth=3, emb_dim=8, loss_weights=bad)
+
+
+def test_the_relative_loss_is_the_squared_per_channel_nl2(shard_dir):
+    from windplan.model.metrics import normalised_l2
+
+    dm = ShardDataModule(shard_dir, multiple=4)
+    dm.setup("fit")
+    module = SurrogateModule(dm.stats.as_dict(), dm.dx, width=4, depth=3, emb_dim=8, loss="relative")
+    batch = next(iter(dm.train_dataloader()))
+    speed, fluid, fields = batch["speed"], batch["fluid"], batch["fields"]
+    exact = module.normalise(fields, speed)
+    assert float(module._loss(exact, fields, fluid, speed)) == pytest.approx(0.0, abs=1e-6)
+    # a prediction 10 % too large everywhere: every channel's nl2 is 0.1, so the loss is about 0.1^2
+    scaled = module.normalise(fields * 1.1, speed)
+    nl2 = torch.stack([normalised_l2(module.denormalise(scaled, speed), fields, fluid, [c])[0] for c in range(4)], 1)
+    assert torch.allclose(nl2, torch.full_like(nl2, 0.1), atol=2e-3)
+    assert float(module._loss(scaled, fields, fluid, speed)) == pytest.approx(0.01, rel=0.05)
+    with pytest.raises(ValueError, match="unknown loss 'huber'"):
+        SurrogateModule(dm.stats.as_dict(), dm.dx, width=4, depth=3, emb_dim=8, loss="huber")

@@ -27,6 +27,9 @@ log = logging.getLogger(__name__)
 
 OptimizerFactory = Callable[[Iterable[torch.nn.Parameter]], torch.optim.Optimizer]
 
+#: Training losses (see :meth:`SurrogateModule._loss`).
+LOSSES = ("mse", "relative")
+
 
 class SurrogateModule(L.LightningModule):
     """FiLM U-Net surrogate trained on normalised targets, evaluated in physical units.
@@ -52,6 +55,9 @@ class SurrogateModule(L.LightningModule):
     loss_weights
         Per-channel weights of the loss (None: equal); the loss of normalised targets already
         gives each channel the weight of its own variance.
+    loss
+        ``mse`` (of normalised targets) or ``relative`` (the squared per-sample, per-channel
+        normalised L2: the metric itself); see :meth:`_loss`.
     image_every_n_epochs
         Log target / prediction slices of the first validation sample to W&B this often.
     """
@@ -72,6 +78,7 @@ class SurrogateModule(L.LightningModule):
         plateau_patience: int | None = None,
         image_every_n_epochs: int = 1,
         loss_weights: Sequence[float] | None = None,
+        loss: str = "mse",
     ) -> None:
         super().__init__()
         # Config containers (a Hydra DictConfig) are turned into builtins, which a weights-only load accepts.
@@ -82,7 +89,10 @@ class SurrogateModule(L.LightningModule):
                                    "channels": channels, "lr": float(lr), "weight_decay": float(weight_decay),
                                    "plateau_patience": plateau_patience,
                                    "image_every_n_epochs": int(image_every_n_epochs),
-                                   "loss_weights": None if loss_weights is None else [float(w) for w in loss_weights]})
+                                   "loss_weights": None if loss_weights is None else [float(w) for w in loss_weights],
+                                   "loss": str(loss)})
+        if loss not in LOSSES:
+            raise ValueError(f"unknown loss {loss!r}; choose one of {LOSSES}")
         self.stats = NormStats.from_dict(stats)
         if self.stats.channels != channels:
             raise ValueError(f"statistics are for channels {self.stats.channels}, the model for {channels}")
@@ -114,10 +124,22 @@ class SurrogateModule(L.LightningModule):
 
     # --- steps ---------------------------------------------------------------------------
     def _loss(self, pred_n: torch.Tensor, fields: torch.Tensor, fluid: torch.Tensor, speed: torch.Tensor) -> torch.Tensor:
-        """Mean squared error of the normalised targets over fluid cells (padding and solids excluded), each
-        channel weighted by ``loss_weights`` (normalised to a mean of 1)."""
-        err = torch.square(pred_n - self.normalise(fields, speed)) * fluid * self.loss_weights
-        return err.sum() / (fluid.sum().clamp_min(1.0) * pred_n.shape[1])
+        """The training loss over fluid cells (padding and solids excluded), each channel weighted by
+        ``loss_weights`` (normalised to a mean of 1).
+
+        ``mse``: mean squared error of the normalised targets. ``relative``: the mean over samples and
+        channels of ``||pred_c - target_c||^2 / (||target_c||^2 + floor_c)`` in physical units, i.e. the
+        squared per-sample normalised L2 the model is judged by, per channel; ``floor_c`` (1 % of the
+        batch's mean ``||target_c||^2``) keeps near-calm samples from dominating.
+        """
+        if self.hparams.loss == "mse":
+            err = torch.square(pred_n - self.normalise(fields, speed)) * fluid * self.loss_weights
+            return err.sum() / (fluid.sum().clamp_min(1.0) * pred_n.shape[1])
+        pred = self.denormalise(pred_n, speed)
+        err = torch.square((pred - fields) * fluid).flatten(2).sum(-1)  # (B, C)
+        ref = torch.square(fields * fluid).flatten(2).sum(-1)
+        floor = 1e-2 * ref.mean(dim=0, keepdim=True) + 1e-12
+        return (err / (ref + floor) * self.loss_weights.view(1, -1)).mean()
 
     def training_step(self, batch: dict[str, Any], batch_idx: int) -> torch.Tensor:
         pred_n = self(batch["sdf"], batch["speed"])
