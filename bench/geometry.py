@@ -5,7 +5,7 @@
 Rasterises the densest 500 m Helsinki tile into 256 x 256 x 80 cells at 4 m (the paper's
 volume), then times the signed distance field of that tile with both EDT back-ends in the
 same process and prints their ratio (machines here are noisy: compare ratios, not seconds).
-Goals (issue 2): rasterise <= 50 ms, SDF <= 1.5 s on 2 cores.
+Goals: rasterise <= 50 ms, SDF <= 1.5 s on 2 cores.
 """
 
 from __future__ import annotations

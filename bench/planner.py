@@ -1,9 +1,10 @@
 """Benchmark: windplan's exact planner against scikit-image ``MCP_Geometric``, side by side.
 
-Field as in ``docs/PLANNER_NOTES.md``: smooth noise rescaled to 1-4 x w0 (w0 = 1) plus random
+Field: smooth noise rescaled to 1-4 x w0 (w0 = 1) plus random
 box obstacles over about 14 % of the cells, 26-connected, corner to corner near the floor.
 Obstacles are ``+inf`` (impassable, what :func:`windplan.challenge.flight_challenge` gives
-buildings); ``--obstacle-cost 1e6`` reproduces the notes' finite obstacles instead.
+buildings); ``--obstacle-cost 1e6`` gives finite obstacles instead (what
+scikit-image needs to cross them).
 
 Run::
 

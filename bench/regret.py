@@ -11,7 +11,7 @@ field and compared with the exact CFD optimum:
 
     regret = C_cfd(path) / C_cfd(CFD-optimal path) - 1.
 
-The naive plans are the baseline measured in the same run. Goal (issue 5): median surrogate
+The naive plans are the baseline measured in the same run. Goal: median surrogate
 regret <= 5 %. Samples at (near) still air are left out: every field is calm there.
 """
 

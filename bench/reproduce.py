@@ -10,7 +10,7 @@ re-weighting), then ``fly.py backend=sim`` flies every plan ``--trials`` times t
 flights. The table prints our mean displacement beside the paper's (Renn, Stefan-Zavala et
 al., wind-tunnel flights with Crazyflies): what the simulator shows, not what we hoped.
 
-Goal (issue 6): in scenario 1 the naive plan's mean displacement is >= 2x that of both
+Goal: in scenario 1 the naive plan's mean displacement is >= 2x that of both
 informed plans, the paper's ordering. Outputs (plans, flight logs, metrics, figures) are kept
 under ``--out/<case>/{plan,fly}``; ``--out/reproduce.json`` and ``.md`` hold the table.
 """

@@ -45,7 +45,7 @@ def test_still_air_tracks_the_plan(still_log, short_plan):
     np.testing.assert_allclose(log.t, log_clock(traj.duration, 100.0))
     np.testing.assert_allclose(log.target, traj.position(log.t))
     d = _displacement(log)
-    # measured 0.017 m mean, 0.030 m max (FLIGHT_NOTES: 0.06 m on the 11 s plan without integral)
+    # measured 0.017 m mean, 0.030 m max (0.06 m on the 11 s plan without the integral)
     assert d.mean() < 0.04 and d.max() < 0.06
     assert d[0] < 1e-3  # hovering at rest at the start
     np.testing.assert_allclose(np.linalg.norm(log.attitude, axis=1), 1.0, atol=1e-9)

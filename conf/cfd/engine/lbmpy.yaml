@@ -1,7 +1,7 @@
 # CPU engine: lbmpy D3Q19 SRT + Smagorinsky LES, fp32, vectorised, OpenMP (pip install -e ".[cfd]").
 name: lbmpy
 options:
-  smagorinsky: 0.2        # stable at city scale here (CFD_NOTES); 0 switches the LES off
+  smagorinsky: 0.2        # the LES constant C, stable at city scale; 0 switches the LES off
   sides: periodic         # or free_slip
   outlet: fixed_density   # or extrapolation
   buffer_cells: null      # sponge before the outlet; null = clip(nx // 8, 4, 32)

@@ -53,7 +53,7 @@ Averages and checks
 
 Only the JAX backend is used: XLB's Warp backend would need the free slip and the sponge
 rewritten as Warp kernels (and Warp's kernel cache can reuse a stale kernel when only a
-boundary choice changes, see the CFD notes). The jitted step is memoised per configuration,
+boundary choice changes). The jitted step is memoised per configuration,
 grid shape and inlet profile; geometry enters as arrays, so a new scene of the same size
 reuses the compilation. xlb, jax and warp are imported only inside this module's functions.
 """

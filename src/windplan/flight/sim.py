@@ -8,7 +8,7 @@ One flight (:meth:`SimBackend.fly`)
    in the wind for ``settle_s`` (real flights hover before starting; the position integral
    takes up the steady drag), at negative times; ``t = 0`` is the start of the trajectory.
 3. Every step (``sim_rate_hz``, 500 Hz by default: rotorpy's 100 Hz default chatters, 500 Hz
-   and 1 kHz agree, see ``docs/FLIGHT_NOTES.md``): the wind is sampled at the vehicle
+   and 1 kHz agree): the wind is sampled at the vehicle
    (:class:`~windplan.flight.wind.CfdWind`), contacts with buildings and the floor are
    checked, the fail-safes are checked, the controller computes motor speeds from the true
    state, and rotorpy's ``Multirotor.step`` integrates the dynamics (rotor drag and

@@ -1,4 +1,4 @@
-"""Model stage: the FiLM-conditioned 3D U-Net surrogate of the CFD wind (MISSION §2).
+"""Model stage: the FiLM-conditioned 3D U-Net surrogate of the CFD wind.
 
 ``load_surrogate(path).predict(scene, speed, wind_from_deg)`` is all a planner needs.
 Imports only :mod:`windplan.data`, :mod:`windplan.geometry` and :mod:`windplan.conventions`.

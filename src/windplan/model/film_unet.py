@@ -1,6 +1,6 @@
 """FiLM-conditioned 3D U-Net: signed distance (+ height) and incident speed -> u, v, w, k.
 
-The paper's surrogate (MISSION §2): a 3D U-Net over the 256 x 256 x 80 volume with
+The paper's surrogate: a 3D U-Net over the 256 x 256 x 80 volume with
 Feature-wise Linear Modulation on the incident speed, 9.9 x 10^7 parameters. ``depth``
 counts resolution levels, so a network of depth ``d`` halves the grid ``d - 1`` times and
 takes grids whose every axis is a multiple of ``2 ** (depth - 1)``
