@@ -127,7 +127,7 @@ def test_plan_script_exits_non_zero_with_the_reason(tmp_path):
 
 
 def test_naive_plan_over_a_real_osm_tile(tmp_path):
-    from windplan.tasks.scenes import build_scene
+    from windplan.tasks.scenario import build_scene
 
     overrides = ["scenario=helsinki", "scenario.dx=8.0", "scenario.shape=[64,64,16]", "scenario.footprint=400.0"]
     scene = build_scene(_compose("plan", [*overrides, "paths.output_dir=unused"]).scenario)

@@ -8,7 +8,7 @@ from PIL import Image
 
 from windplan.geometry import GeometryError
 from windplan.tasks.scene import run
-from windplan.tasks.scenes import build_scene
+from windplan.tasks.scenario import build_scene
 
 
 CONF_DIR = Path(__file__).resolve().parents[2] / "conf"

@@ -28,7 +28,7 @@ from windplan.challenge import ChallengeWeights, flight_challenge
 from windplan.flight import FlightBackend, FlightError, FlightLog, Geofence, NullBackend
 from windplan.flight.score import score_flight, summarise
 from windplan.planning import Plan, PlanningError, load_plan
-from windplan.tasks.scenes import read_flow
+from windplan.tasks.scenario import read_flow
 
 log = logging.getLogger(__name__)
 

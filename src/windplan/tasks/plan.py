@@ -36,7 +36,7 @@ from windplan.planning import (
     plan_flight,
     polyline_cost,
 )
-from windplan.tasks.scenes import build_scene, corridor_of, read_flow
+from windplan.tasks.scenario import build_scene, corridor_of, read_flow
 
 log = logging.getLogger(__name__)
 

@@ -1,7 +1,8 @@
-"""Scene specifications (the ``scenario`` config group) to :class:`~windplan.geometry.Scene`.
+"""The ``scenario`` config group for every task: its scene, corridor and CFD flow.
 
-One place turns a scenario config into a scene, so every task (pictures, CFD, planning,
-flight) builds the same geometry from the same config.
+One place turns a scenario config into a :class:`~windplan.geometry.Scene` (and reads the
+flow shard computed for it), so every task (``scene.py``, ``simulate.py``, ``plan.py``,
+``fly.py``) builds the same geometry from the same config.
 """
 
 from __future__ import annotations
