@@ -159,7 +159,7 @@ class SurrogateModule(L.LightningModule):
         loggers = [lg for lg in self.loggers if isinstance(lg, WandbLogger)]
         if not loggers:
             return
-        from windplan.model.plots import figure_to_array, prediction_figure
+        from windplan.model.figures import figure_to_array, prediction_figure
 
         fig = prediction_figure(sample["target"].numpy(), sample["pred"].numpy(), sample["fluid"].numpy(),
                                 self.hparams.dx, title=f"epoch {self.current_epoch}")

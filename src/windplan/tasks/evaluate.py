@@ -95,7 +95,7 @@ def evaluate(surrogate: Surrogate, datamodule: Any, split: str = "test", figure_
             rows.append({"sample": ref.label, "speed": ref.speed, "predictor": name,
                          **_nl2_row(p.astype(np.float32), target, fluid, channels)})
         if out_dir is not None and i == figure_sample:
-            from windplan.model.plots import prediction_figure
+            from windplan.model.figures import prediction_figure
 
             fig = prediction_figure(target, pred, fluid, surrogate.dx,
                                     title=f"{ref.label}, U = {ref.speed:.2f} m/s (model frame)")

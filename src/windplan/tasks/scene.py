@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
-from windplan.geometry.plots import plot_heightmap, plot_scene_3d
+from windplan.geometry.figures import plot_heightmap, plot_scene_3d
 from windplan.geometry import GeometryError
 from windplan.geometry.rotation import flow_angle_deg
 from windplan.tasks.scenario import build_scene, corridor_of, osm_load_options

@@ -68,7 +68,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
                        f"{out / 'diagnostics.json'}")
     sample = sample_from_result(scene.name, scene.name, result, int(cfg.seed), engine_version(solver.name))
     write_shard(out / "flow.h5", [sample], flow_dtype=cfg.flow_dtype)
-    from windplan.cfd.plots import plot_flow_slices
+    from windplan.cfd.figures import plot_flow_slices
 
     plot_flow_slices(result.fields, scene, out / "flow.png",
                      title=f"{scene.name}: {inflow.speed:g} m/s from {inflow.wind_from_deg:g}°, {solver.name}")
