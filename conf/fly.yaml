@@ -34,7 +34,7 @@ backends:
     landing_speed_m_s: 0.3      # [m/s] fail-safe descent speed
     tracking_lost_at_s: null    # [s] fault injection: tracking lost at this time, the vehicle lands
   # A real Crazyflie over a Crazyradio, motion capture streamed as external pose
-  # (windplan.flight.cflib_backend.CflibBackend). Try backends.cflib.dry_run=true first.
+  # (windplan.flight.cflib.CflibBackend). Try backends.cflib.dry_run=true first.
   cflib:
     uri: radio://0/80/2M/E7E7E7E7E7
     mocap_type: optitrack       # any motioncapture backend: optitrack, vicon, qualisys, vrpn, ...

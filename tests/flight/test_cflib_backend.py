@@ -21,7 +21,7 @@ import numpy as np
 import pytest
 
 from windplan.flight import FlightError, FlightLog, load_flight_log
-from windplan.flight.cflib_backend import CflibBackend, FlightInterrupted, check_radio
+from windplan.flight.cflib import CflibBackend, CflibOptions, FlightInterrupted, check_radio
 from windplan.geometry import Box
 from windplan.planning import pack_poly4d
 from windplan.planning.crazyflie import fit_piece
@@ -61,7 +61,7 @@ def _backend(uri: str, plan, **kw) -> CflibBackend:
                "tracking_timeout_s": 0.3, "mocap_timeout_s": 2.0, "connect_timeout_s": 5.0,
                "estimator_timeout_s": 5.0}
     options.update(kw)
-    return CflibBackend(uri, **options)
+    return CflibBackend(CflibOptions(uri=uri, **options))
 
 
 def _follow(monkeypatch, fw, **kw) -> list:
@@ -89,7 +89,8 @@ def multi_piece_plan(short_plan):
 
 
 def test_dry_run_needs_no_radio_and_lists_what_would_be_sent(scenario1_plan):
-    log = CflibBackend(RADIO_URI, dry_run=True, frame_offset=tuple(OFFSET)).fly(scenario1_plan, trial=2, seed=7)
+    log = CflibBackend(CflibOptions(RADIO_URI, dry_run=True, frame_offset=tuple(OFFSET))).fly(scenario1_plan, trial=2,
+                                                                                             seed=7)
     assert len(log) == 0 and log.meta["dry_run"] and not log.completed and log.events == []
     ops = [c["op"] for c in log.meta["commands"]]
     assert ops == ["param"] * 4 + ["extpose_stream", "param", "param", "wait_estimator", "upload_trajectory",
@@ -270,7 +271,7 @@ def test_no_radio_on_this_machine_is_a_clear_error(short_plan):
     if crazyradio.get_serials():
         pytest.skip("a Crazyradio is plugged in")
     with pytest.raises(FlightError, match="no Crazyradio found"):
-        CflibBackend(RADIO_URI).fly(short_plan)
+        CflibBackend(CflibOptions(RADIO_URI)).fly(short_plan)
     with pytest.raises(FlightError, match="no Crazyradio found"):
         check_radio("radio://0/80/2M")
 
@@ -279,17 +280,17 @@ def test_missing_cflib_or_motioncapture_says_how_to_install_them(short_plan, mon
     with monkeypatch.context() as m:
         m.setitem(sys.modules, "cflib", None)
         with pytest.raises(FlightError, match=r'needs cflib .*pip install -e "\.\[flight\]"'):
-            CflibBackend(RADIO_URI).fly(short_plan)
+            CflibBackend(CflibOptions(RADIO_URI)).fly(short_plan)
     monkeypatch.setitem(sys.modules, "motioncapture", None)
     with pytest.raises(FlightError, match=r'needs motioncapture .*pip install -e "\.\[flight\]"'):
-        CflibBackend("fake://nowhere").fly(short_plan)
+        CflibBackend(CflibOptions("fake://nowhere")).fly(short_plan)
 
 
 @pytest.mark.parametrize("bad", [{"controller": "pd"}, {"log_rate_hz": 60.0}, {"frame_offset": (0, 0)},
                                  {"estimator": "complementary"}, {"tracking_timeout_s": 0}, {"uri": "E7E7"}])
 def test_bad_options_are_refused(bad):
     with pytest.raises(FlightError):
-        CflibBackend(**{"uri": RADIO_URI, **bad})
+        CflibOptions(**{"uri": RADIO_URI, **bad})
 
 
 def _hardware_uri() -> str:
@@ -302,7 +303,7 @@ def _hardware_uri() -> str:
 
 @pytest.mark.hardware
 def test_hardware_probe_reports_the_trajectory_memory():
-    info = CflibBackend(_hardware_uri(), connect_timeout_s=20.0).probe()
+    info = CflibBackend(CflibOptions(_hardware_uri(), connect_timeout_s=20.0)).probe()
     assert info["trajectory_memory_bytes"] >= 4096 and info["params"]["stabilizer.controller"]
 
 
@@ -313,5 +314,5 @@ def test_hardware_flight(short_plan):
     if os.environ.get("WINDPLAN_HW_FLY") != "1" or "WINDPLAN_MOCAP" not in os.environ:
         pytest.skip("set WINDPLAN_HW_FLY=1 and WINDPLAN_MOCAP=type,hostname,rigid_body to fly")
     kind, host, body = os.environ["WINDPLAN_MOCAP"].split(",")
-    log = CflibBackend(uri, mocap_type=kind, mocap_hostname=host, rigid_body=body).fly(short_plan)
+    log = CflibBackend(CflibOptions(uri, mocap_type=kind, mocap_hostname=host, rigid_body=body)).fly(short_plan)
     assert log.completed and np.linalg.norm(log.position - log.target, axis=1).max() < 0.2

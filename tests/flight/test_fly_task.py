@@ -130,7 +130,7 @@ def test_fly_py_cflib_dry_run_checks_and_lists_without_a_radio(plan_dir, tmp_pat
 
 def test_fly_py_cflib_without_a_crazyradio_says_so_and_writes_no_log(plan_dir, tmp_path):
     pytest.importorskip("cflib")
-    from windplan.flight.cflib_backend import check_radio
+    from windplan.flight.cflib import check_radio
 
     try:
         check_radio("radio://0/80/2M/E7E7E7E7E7")

@@ -9,13 +9,13 @@ Typical use::
     sim = SimBackend(fields, occupancy, dx, origin)   # rotorpy, the `flight` extra
     log = sim.fly(plan, trial=0, seed=1234)
 
-    cf = CflibBackend("radio://0/80/2M/E7E7E7E7E7", mocap_type="optitrack", mocap_hostname="10.0.0.2",
-                      rigid_body="cf1")                # cflib + motioncapture, the `flight` extra
+    cf = CflibBackend(CflibOptions(uri="radio://0/80/2M/E7E7E7E7E7", mocap_type="optitrack",
+                                   mocap_hostname="10.0.0.2", rigid_body="cf1"))  # cflib + motioncapture
     log = cf.fly(plan, trial=0, seed=0)
 """
 
 from windplan.flight.backend import FlightBackend, NullBackend, body_rates, flat_attitude, log_clock
-from windplan.flight.cflib_backend import CflibBackend, FlightInterrupted  # imports cflib only when flying
+from windplan.flight.cflib import CflibBackend, CflibOptions, FlightInterrupted  # imports cflib only when flying
 from windplan.flight.crazyswarm import load_crazyswarm_csv, save_crazyswarm_csv
 from windplan.flight.errors import FlightError
 from windplan.flight.geofence import Geofence
@@ -29,6 +29,7 @@ __all__ = [
     "LOG_VERSION",
     "CfdWind",
     "CflibBackend",
+    "CflibOptions",
     "FlightBackend",
     "FlightError",
     "FlightInterrupted",

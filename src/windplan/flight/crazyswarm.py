@@ -6,7 +6,7 @@ in ascending powers of the piece's local time, which is the firmware's Poly4D la
 reads it with ``np.loadtxt(path, delimiter=",", skiprows=1, usecols=range(33))``).
 
 Frames: Crazyswarm2 flies in its motion-capture frame, so with ``world = mocap + frame_offset``
-(as for :class:`~windplan.flight.cflib_backend.CflibBackend`) the pieces are written shifted by
+(as for :class:`~windplan.flight.cflib.CflibBackend`) the pieces are written shifted by
 ``-frame_offset``. Start them with ``startTrajectory(..., relative=False)``: crazyflie_py's
 default, ``relative=True``, would move the trajectory to wherever the Crazyflie hovers.
 
@@ -24,7 +24,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from windplan.flight.cflib_backend import to_mocap_frame
+from windplan.flight.cflib.sequence import to_mocap_frame
 from windplan.flight.errors import FlightError
 from windplan.planning import Plan
 from windplan.planning.crazyflie import Poly4DPiece

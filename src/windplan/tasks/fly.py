@@ -125,9 +125,9 @@ def make_backend(name: str, options: dict[str, Any], wind: Wind) -> FlightBacken
             options.setdefault("wind_source", f"cfd: {wind.path}")
             return SimBackend(wind.fields, wind.occupancy, dx=wind.dx, origin=wind.origin, **options)
         if name == "cflib":
-            from windplan.flight.cflib_backend import CflibBackend
+            from windplan.flight.cflib import CflibBackend, CflibOptions
 
-            return CflibBackend(**options)
+            return CflibBackend(CflibOptions(**options))
     except TypeError as exc:
         raise FlyTaskError(f"bad options for backend {name!r}: {exc}") from exc
     raise FlyTaskError(f"unknown backend {name!r}; choose backend=null, backend=sim or backend=cflib")
