@@ -6,6 +6,9 @@
 defaults:
   - _self_
   - paths: default
+  - hydra: default
+
+task_name: fly            # outputs/<task_name>/<time> (conf/hydra/default.yaml)
 
 backend: sim      # null (perfect tracking) | sim (rotorpy in the CFD wind) | cflib (a real Crazyflie)
 plan: null        # a plan file from plan.py, or a plan.py run directory (every plan_*.json in it)
@@ -57,12 +60,3 @@ backends:
     trajectory_id: 1
     dry_run: false              # check and list everything, never open the radio
     dry_run_mocap: false        # in a dry run, also check the motion capture
-
-hydra:
-  run:
-    dir: ${paths.log_dir}/fly/${now:%Y-%m-%d_%H-%M-%S}
-  sweep:
-    dir: ${paths.log_dir}/fly-multirun/${now:%Y-%m-%d_%H-%M-%S}
-    subdir: ${hydra.job.num}
-  job:
-    chdir: false

@@ -6,9 +6,13 @@
 defaults:
   - _self_
   - paths: default
+  - hydra: default
   - scenario: scenario1
   - challenge: default
   - planner: default
+
+task_name: plan
+run_name: ${task_name}/${scenario.name}   # outputs/plan/<scenario>/<time>
 
 source: null            # surrogate | cfd | naive; null = surrogate and naive (the shipped default)
 compare: false          # all three sources
@@ -20,12 +24,3 @@ checkpoint: ${paths.data_dir}/models/surrogate_cpu_small.pt   # see the model ca
 # The CFD wind of the scene (a flow shard from simulate.py); plans are judged on it when present.
 cfd_flow: ${paths.data_dir}/flows/${scenario.name}.h5
 judge_on_cfd: true
-
-hydra:
-  run:
-    dir: ${paths.log_dir}/plan/${scenario.name}/${now:%Y-%m-%d_%H-%M-%S}
-  sweep:
-    dir: ${paths.log_dir}/plan-multirun/${now:%Y-%m-%d_%H-%M-%S}
-    subdir: ${hydra.job.num}
-  job:
-    chdir: false

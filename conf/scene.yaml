@@ -2,7 +2,11 @@
 defaults:
   - _self_
   - paths: default
+  - hydra: default
   - scenario: scenario1
+
+task_name: scene
+run_name: ${task_name}/${scenario.name}  # outputs/scene/<scenario>/<time>
 
 # Rotate into the model frame of a wind from this bearing [deg, meteorological]; null keeps
 # the scenario's own wind_from_deg.
@@ -11,12 +15,3 @@ wind_from_deg: null
 list_tiles: false
 # How many candidate tiles to print with list_tiles=true.
 top_tiles: 10
-
-hydra:
-  run:
-    dir: ${paths.log_dir}/scene/${scenario.name}/${now:%Y-%m-%d_%H-%M-%S}
-  sweep:
-    dir: ${paths.log_dir}/scene-multirun/${now:%Y-%m-%d_%H-%M-%S}
-    subdir: ${hydra.job.num}
-  job:
-    chdir: false

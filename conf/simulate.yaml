@@ -4,9 +4,12 @@
 defaults:
   - _self_
   - paths: default
+  - hydra: default
   - cfd/engine: lbmpy
   - scenario: scenario1
   - campaign: null
+
+task_name: simulate            # outputs/<task_name>/<time> (conf/hydra/default.yaml)
 
 speed: ${scenario.speed}                  # [m/s] at the inflow reference height (one-sample mode)
 wind_from_deg: ${scenario.wind_from_deg}  # [deg], meteorological
@@ -16,12 +19,3 @@ schedule:
   flow_throughs: null     # or [total, average_start, average_every] in flow-through times
 flow_dtype: float32       # u, v, w, k in the shard: float32 or float16
 progress: true
-
-hydra:
-  run:
-    dir: ${paths.log_dir}/simulate/${now:%Y-%m-%d_%H-%M-%S}
-  sweep:
-    dir: ${paths.log_dir}/simulate-multirun/${now:%Y-%m-%d_%H-%M-%S}
-    subdir: ${hydra.job.num}
-  job:
-    chdir: false

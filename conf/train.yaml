@@ -5,6 +5,7 @@
 defaults:
   - _self_
   - paths: default
+  - hydra: default
   - data: default
   - model: cpu_small
   - trainer: cpu
@@ -31,12 +32,3 @@ eval:
   split: test          # held-out split to report
   sample: 0            # which of its samples the prediction figure shows
   baseline_samples: 256  # training samples averaged for the mean-field baselines
-
-hydra:
-  run:
-    dir: ${paths.log_dir}/${task_name}/${now:%Y-%m-%d_%H-%M-%S}
-  sweep:
-    dir: ${paths.log_dir}/${task_name}-multirun/${now:%Y-%m-%d_%H-%M-%S}
-    subdir: ${hydra.job.num}
-  job:
-    chdir: false
