@@ -1,7 +1,7 @@
 """Reproduce the paper's flight study in the simulator: plan, fly three times, score, compare.
 
     python bench/reproduce.py [--trials 3] [--workers 2] [--out outputs/reproduce]
-                              [--cases scenario1 scenario2 scenario2_w2] [--set backends.sim.turbulence=false ...]
+                              [--cases scenario1 scenario2 scenario2_w2] [--set backend.turbulence=false ...]
 
 For each case, ``plan.py compare=true`` plans with the surrogate, CFD and naive sources on
 the scene's shipped wind (scenario 2 again with ``challenge.w2=3``, the paper's
@@ -86,7 +86,7 @@ def main() -> None:
     ap.add_argument("--workers", type=int, default=2, help="simulated flights in parallel processes")
     ap.add_argument("--out", type=Path, default=ROOT / "outputs" / "reproduce")
     ap.add_argument("--cases", nargs="+", default=list(CASES), choices=list(CASES))
-    ap.add_argument("--set", nargs="*", default=[], help="extra fly.py overrides, e.g. backends.sim.turbulence=false")
+    ap.add_argument("--set", nargs="*", default=[], help="extra fly.py overrides, e.g. backend.turbulence=false")
     args = ap.parse_args()
     results = {}
     for case in args.cases:

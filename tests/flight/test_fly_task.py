@@ -33,7 +33,7 @@ def plan_dir(tmp_path, scenario1_plan, short_plan):
 
 def test_fly_a_plan_directory_writes_logs_metrics_and_figures(plan_dir, tmp_path):
     out = tmp_path / "out"
-    metrics = run(_compose([f"plan={plan_dir}", "backend=null", "trials=2", f"paths.output_dir={out}"]))
+    metrics = run(_compose([f"plan={plan_dir}", "backend=none", "trials=2", f"paths.output_dir={out}"]))
     names = sorted(p.name for p in out.iterdir())
     assert names == sorted([f"flight_{s}_{i}.{e}" for s in ("cfd", "naive") for i in (0, 1) for e in ("npz", "csv")]
                            + ["metrics.json", "metrics.txt", "flights_top.png", "flights_cumulative.png"])
@@ -55,36 +55,47 @@ def _refused(tmp_path, overrides, match):
 
 
 def test_missing_corrupt_and_wrong_version_plans_are_refused(plan_dir, tmp_path):
-    _refused(tmp_path, ["backend=null"], "plan is not set")
-    _refused(tmp_path, [f"plan={tmp_path / 'nope.json'}", "backend=null"], "does not exist")
+    _refused(tmp_path, ["backend=none"], "plan is not set")
+    _refused(tmp_path, [f"plan={tmp_path / 'nope.json'}", "backend=none"], "does not exist")
     (tmp_path / "corrupt.json").write_text('{"format": "windplan.plan", "version": 1, "traj')
-    _refused(tmp_path, [f"plan={tmp_path / 'corrupt.json'}", "backend=null"], "not readable JSON")
+    _refused(tmp_path, [f"plan={tmp_path / 'corrupt.json'}", "backend=none"], "not readable JSON")
     plan = json.loads((plan_dir / "plan_cfd.json").read_text())
     (tmp_path / "v2.json").write_text(json.dumps(dict(plan, version=2)))
-    _refused(tmp_path, [f"plan={tmp_path / 'v2.json'}", "backend=null"], "version 2")
+    _refused(tmp_path, [f"plan={tmp_path / 'v2.json'}", "backend=none"], "version 2")
     del plan["trajectory"]["knots"]
     (tmp_path / "cut.json").write_text(json.dumps(plan))
-    _refused(tmp_path, [f"plan={tmp_path / 'cut.json'}", "backend=null"], "lacks the field 'knots'")
+    _refused(tmp_path, [f"plan={tmp_path / 'cut.json'}", "backend=none"], "lacks the field 'knots'")
     empty = tmp_path / "empty"
     empty.mkdir()
-    _refused(tmp_path, [f"plan={empty}", "backend=null"], "no plan_")
-    _refused(tmp_path, [f"plan={plan_dir}", "backend=warp"], "unknown backend 'warp'")
-    _refused(tmp_path, [f"plan={plan_dir}", "backend=null", "trials=0"], "trials")
+    _refused(tmp_path, [f"plan={empty}", "backend=none"], "no plan_")
+    _refused(tmp_path, [f"plan={plan_dir}", "backend=none", "trials=0"], "trials")
+
+
+def test_unknown_backends_and_bad_backend_options_are_refused(plan_dir, tmp_path):
+    from hydra.errors import MissingConfigException
+
+    with pytest.raises(MissingConfigException, match="backend/warp"):
+        _compose([f"plan={plan_dir}", "backend=warp"])
+    _refused(tmp_path, [f"plan={plan_dir}", "backend=none", "+backend.speed=2"], "bad options for NullBackend.*speed")
+    with pytest.raises(FlightError, match="unknown controller 'pd'"):
+        run(_compose([f"plan={plan_dir}", "backend=cflib", "backend.options.controller=pd",
+                      f"paths.output_dir={tmp_path / 'out'}"]))
+    assert not (tmp_path / "out").exists()
 
 
 def test_a_plan_leaving_the_geofence_or_meeting_another_wind_is_refused(plan_dir, tmp_path):
     plan = json.loads((plan_dir / "plan_cfd.json").read_text())
     narrow = dict(plan, corridor={"lo": [0.5, 0.5, 0.3], "hi": [3.5, 1.8, 2.6]})
     (tmp_path / "plan_narrow.json").write_text(json.dumps(narrow))
-    _refused(tmp_path, [f"plan={tmp_path / 'plan_narrow.json'}", "backend=null"], "leaves the geofence")
+    _refused(tmp_path, [f"plan={tmp_path / 'plan_narrow.json'}", "backend=none"], "leaves the geofence")
     windy = dict(plan, source=dict(plan["source"], speed=3.0))
     (tmp_path / "plan_windy.json").write_text(json.dumps(windy))
-    _refused(tmp_path, [f"plan={tmp_path / 'plan_windy.json'}", "backend=null"], "5.0 m/s from 270.0 deg.*3.0 m/s")
-    _refused(tmp_path, [f"plan={plan_dir}", "backend=null", f"cfd_flow={tmp_path / 'no.h5'}"], "no CFD wind")
+    _refused(tmp_path, [f"plan={tmp_path / 'plan_windy.json'}", "backend=none"], "5.0 m/s from 270.0 deg.*3.0 m/s")
+    _refused(tmp_path, [f"plan={plan_dir}", "backend=none", f"cfd_flow={tmp_path / 'no.h5'}"], "no CFD wind")
 
 
 def test_fly_py_exits_nonzero_with_the_reason(tmp_path):
-    proc = subprocess.run([sys.executable, str(REPO / "fly.py"), f"plan={tmp_path / 'nope.json'}", "backend=null",
+    proc = subprocess.run([sys.executable, str(REPO / "fly.py"), f"plan={tmp_path / 'nope.json'}", "backend=none",
                            f"hydra.run.dir={tmp_path / 'run'}"], check=False, capture_output=True, text=True, timeout=120)
     assert proc.returncode == 1 and "fly.py: plan file" in proc.stderr and "does not exist" in proc.stderr
     assert np.all([not p.name.startswith("flight_") for p in (tmp_path / "run").glob("*")])
@@ -100,20 +111,20 @@ def short_plan_file(tmp_path, short_plan):
 def test_fly_py_sim_flies_trials_in_parallel_with_common_seeds(short_plan_file, tmp_path):
     pytest.importorskip("rotorpy")
     first = run(_compose([f"plan={short_plan_file}", "backend=sim", "trials=2", "workers=2", "seed=5",
-                          "backends.sim.settle_s=0.5", f"paths.output_dir={tmp_path / 'a'}"]))
+                          "backend.settle_s=0.5", f"paths.output_dir={tmp_path / 'a'}"]))
     (a0, a1) = first["per_trial"]["cfd"]
     assert a0["seed"] == 5 and a1["seed"] == 6 and a0["completed"] and a1["completed"]
     assert 0 < a0["mean_displacement_m"] < 0.3 and a0["mean_displacement_m"] != a1["mean_displacement_m"]
     again = run(_compose([f"plan={short_plan_file}", "backend=sim", "trials=1", "seed=6",
-                          "backends.sim.settle_s=0.5", f"paths.output_dir={tmp_path / 'b'}"]))
+                          "backend.settle_s=0.5", f"paths.output_dir={tmp_path / 'b'}"]))
     assert again["per_trial"]["cfd"][0]["mean_displacement_m"] == a1["mean_displacement_m"]  # same seed, same gusts
     assert load_flight_log(tmp_path / "a" / "flight_cfd_1.npz").meta["wind"]["source"].startswith("cfd: ")
 
 
 def test_tracking_lost_in_the_sim_lands_and_keeps_the_log(short_plan_file, tmp_path):
     pytest.importorskip("rotorpy")
-    metrics = run(_compose([f"plan={short_plan_file}", "backend=sim", "trials=1", "backends.sim.settle_s=0.5",
-                            "backends.sim.tracking_lost_at_s=0.6", f"paths.output_dir={tmp_path}"]))
+    metrics = run(_compose([f"plan={short_plan_file}", "backend=sim", "trials=1", "backend.settle_s=0.5",
+                            "backend.tracking_lost_at_s=0.6", f"paths.output_dir={tmp_path}"]))
     log = load_flight_log(tmp_path / "flight_cfd_0.npz")
     assert [e["kind"] for e in log.events][:1] == ["tracking_lost"] and log.events[-1]["kind"] == "landed"
     assert not log.completed and log.position[-1, 2] < 0.1 and metrics["summary"]["cfd"]["completed"] == 0
@@ -121,7 +132,7 @@ def test_tracking_lost_in_the_sim_lands_and_keeps_the_log(short_plan_file, tmp_p
 
 def test_fly_py_cflib_dry_run_checks_and_lists_without_a_radio(plan_dir, tmp_path):
     pytest.importorskip("cflib")
-    report = run(_compose([f"plan={plan_dir / 'plan_cfd.json'}", "backend=cflib", "backends.cflib.dry_run=true",
+    report = run(_compose([f"plan={plan_dir / 'plan_cfd.json'}", "backend=cflib", "backend.options.dry_run=true",
                            f"paths.output_dir={tmp_path / 'out'}"]))["dry_run"]
     commands = [c.get("name") or c.get("op") for c in report["cfd"]["commands"]]
     assert "stabilizer.controller" in commands and report["cfd"]["upload"]["bytes"] == 132 * 2

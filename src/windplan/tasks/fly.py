@@ -13,6 +13,7 @@ Ctrl-C keeps the flights already flown.
 
 from __future__ import annotations
 
+import functools
 import json
 import logging
 import os
@@ -25,7 +26,7 @@ import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
 from windplan.challenge import ChallengeWeights, flight_challenge
-from windplan.flight import FlightBackend, FlightError, FlightLog, Geofence, NullBackend
+from windplan.flight import FlightBackend, FlightError, FlightLog, Geofence
 from windplan.flight.score import score_flight, summarise
 from windplan.planning import Plan, PlanningError, load_plan
 from windplan.tasks.scenario import read_flow
@@ -114,23 +115,41 @@ def scoring_weights(plans: dict[str, Plan]) -> ChallengeWeights:
     raise FlyTaskError("the plans do not record the informed challenge weights to score with; re-plan with plan.py")
 
 
-def make_backend(name: str, options: dict[str, Any], wind: Wind) -> FlightBackend:
-    """The backend called ``name`` with its options (plain arguments, no Hydra below here)."""
+def make_backend(spec: DictConfig, wind: Wind) -> FlightBackend:
+    """The backend of the ``backend`` config group, built with its ``_target_``.
+
+    A partial target (the simulator) is completed here with the CFD wind the plans meet.
+    Bad options raise FlyTaskError (or the backend's own FlightError) naming them.
+    """
+    import hydra
+    from hydra.errors import InstantiationException
+
+    name = str(spec.get("_target_", "?")).rsplit(".", 1)[-1]
     try:
-        if name == "null":
-            return NullBackend(**options)
-        if name == "sim":
-            from windplan.flight.sim import SimBackend
-
-            options.setdefault("wind_source", f"cfd: {wind.path}")
-            return SimBackend(wind.fields, wind.occupancy, dx=wind.dx, origin=wind.origin, **options)
-        if name == "cflib":
-            from windplan.flight.cflib import CflibBackend, CflibOptions
-
-            return CflibBackend(CflibOptions(**options))
+        backend = hydra.utils.instantiate(spec)
+        if isinstance(backend, functools.partial):
+            backend = backend(wind.fields, wind.occupancy, dx=wind.dx, origin=wind.origin,
+                              wind_source=f"cfd: {wind.path}")
+    except InstantiationException as exc:
+        cause = exc.__cause__
+        if isinstance(cause, FlightError):
+            raise cause from None
+        if isinstance(cause, (TypeError, ValueError)):
+            raise FlyTaskError(f"bad options for {name}: {cause}") from None
+        raise
     except TypeError as exc:
-        raise FlyTaskError(f"bad options for backend {name!r}: {exc}") from exc
-    raise FlyTaskError(f"unknown backend {name!r}; choose backend=null, backend=sim or backend=cflib")
+        raise FlyTaskError(f"bad options for {name}: {exc}") from None
+    return backend
+
+
+def backend_options(spec: DictConfig) -> dict[str, Any]:
+    """The backend config as plain values, without Hydra's keys (for metrics.json)."""
+    def plain(node: Any) -> Any:
+        if isinstance(node, dict):
+            return {k: plain(v) for k, v in node.items() if not str(k).startswith("_")}
+        return node
+
+    return plain(OmegaConf.to_container(spec, resolve=True))
 
 
 def fly_all(backend: FlightBackend, plans: dict[str, Plan], trials: int, seed: int, out: Path,
@@ -200,13 +219,8 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     wind = read_wind(cfg.cfd_flow, first, cfg.paths.data_dir)
     weights = scoring_weights(plans)
     challenge = flight_challenge(wind.fields[:3], wind.fields[3], wind.occupancy, wind.dx, weights)
-    name = "null" if cfg.backend is None else str(cfg.backend)  # Hydra reads `backend=null` as None
-    if name not in cfg.backends:
-        raise FlyTaskError(f"unknown backend {name!r}; choose backend=null, backend=sim or backend=cflib")
     margin = float(cfg.geofence_margin_m)
-    options = dict(OmegaConf.to_container(cfg.backends[name], resolve=True),
-                   geofence_margin_m=margin, log_rate_hz=float(cfg.log_rate_hz))
-    backend = make_backend(name, options, wind)
+    backend = make_backend(cfg.backend, wind)
     try:
         for label, plan in plans.items():  # refuse before anything flies
             Geofence.for_plan(plan, margin).check_plan(plan)
@@ -214,7 +228,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
         raise FlyTaskError(f"{label} plan: {exc}") from None
     out = Path(cfg.paths.output_dir)
     out.mkdir(parents=True, exist_ok=True)
-    if options.get("dry_run"):
+    if getattr(backend, "dry_run", False):
         return dry_run(backend, plans, out)
     logs = fly_all(backend, plans, trials, int(cfg.seed), out, workers)
     # A flight stopped by a fail-safe before its trajectory started has no samples to score.
@@ -229,7 +243,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     per_trial = {label: [score_flight(f, challenge, wind.dx, wind.origin) for f in flights]
                  for label, flights in scored.items()}
     summary = {label: summarise(scores) for label, scores in per_trial.items()}
-    metrics = {"backend": dict(options, name=name), "trials": trials, "seed": int(cfg.seed), "cfd_flow": str(wind.path),
+    metrics = {"backend": dict(backend_options(cfg.backend), name=backend.name), "trials": trials, "seed": int(cfg.seed), "cfd_flow": str(wind.path),
                "scenario": first.source.get("scenario"), "scoring_weights": weights.as_dict(),
                "plans": {label: str(p.source.get("plan_file")) for label, p in plans.items()},
                "summary": summary, "per_trial": per_trial}

@@ -1,0 +1,18 @@
+# rotorpy's Crazyflie 2.1 Brushless through the CFD wind (windplan.flight.sim.SimBackend), e.g.
+# backend.turbulence=false. fly.py adds the wind the plans meet (fields, buildings, grid): _partial_.
+_target_: windplan.flight.sim.SimBackend
+_partial_: true
+_convert_: all
+sim_rate_hz: 500.0          # [Hz] integration rate: rotorpy's 100 Hz default chatters, 500 Hz and 1 kHz agree
+turbulence: true            # seeded OU gusts of variance (2/3) k per component; false: the mean field only
+length_scale_m: null        # [m] fixed gust length scale; null: mixing length kappa * distance to floor/buildings
+max_length_scale_m: null    # [m] cap on that mixing length; null: the backend's default
+vehicle_radius_m: 0.08      # [m] prop-guard radius: arm 0.043 + propeller 0.0275 + guard
+foot_m: 0.03                # [m] lowest point below the rotor plane
+position_ki: [4.0, 4.0, 8.0]           # [1/s^3] position integral gain (x, y, z); 0 turns it off
+integral_limit_m_s2: [6.0, 6.0, 4.0]   # [m/s^2] anti-windup clamp of the integral's acceleration
+settle_s: 2.0               # [s] hover at the start in the wind before the trajectory starts
+landing_speed_m_s: 0.3      # [m/s] fail-safe descent speed
+tracking_lost_at_s: null    # [s] fault injection: tracking lost at this time, the vehicle lands
+log_rate_hz: ${log_rate_hz}
+geofence_margin_m: ${geofence_margin_m}
