@@ -26,7 +26,7 @@ def _scene(geometry_id: str) -> Scene:
 
 @pytest.fixture(scope="module")
 def solver():
-    from windplan.cfd.solver import make_solver
+    from windplan.cfd import make_solver
 
     return make_solver("lbmpy", buffer_cells=4)
 
@@ -71,7 +71,7 @@ def test_parts_split_the_plan(tmp_path, solver):
 
 
 def test_unstable_runs_are_logged_and_never_sharded(tmp_path, solver):
-    from windplan.cfd.solver import make_solver
+    from windplan.cfd import make_solver
 
     touchy = make_solver("lbmpy", buffer_cells=4, max_lattice_velocity=1e-3)  # every moving run "explodes"
     plan = plan_samples(["g0"], 2, seed=1, speed_range=(2.0, 3.0))
@@ -107,7 +107,7 @@ import sys
 import numpy as np
 from windplan.cfd.campaign import plan_samples, run_campaign
 from windplan.cfd.schedule import Schedule
-from windplan.cfd.solver import make_solver
+from windplan.cfd import make_solver
 from windplan.geometry import Scene
 
 def scene(gid):

@@ -7,20 +7,21 @@ time-averaged u, v, w [m/s] and k [m^2/s^2] in the world frame plus diagnostics 
 stability verdict. lbmpy and pystencils are imported only when an engine is built.
 """
 
+from windplan.cfd.engines import make_solver
 from windplan.cfd.errors import CfdError, EngineUnavailableError
 from windplan.cfd.inflow import KAPPA, Inflow
 from windplan.cfd.schedule import Schedule, flow_through_steps
-from windplan.cfd.solver import Diagnostics, FlowResult, Solver, make_solver
+from windplan.cfd.solver import Diagnostics, FlowResult, Solver
 from windplan.cfd.units import AIR_VISCOSITY, LatticeUnits
 
 __all__ = [
     "AIR_VISCOSITY",
+    "KAPPA",
     "CfdError",
     "Diagnostics",
     "EngineUnavailableError",
     "FlowResult",
     "Inflow",
-    "KAPPA",
     "LatticeUnits",
     "Schedule",
     "Solver",

@@ -178,7 +178,7 @@ def run_campaign(
     scene_for
         Geometry id -> world-frame :class:`Scene` (called once per geometry in a row).
     solver
-        A CFD engine (:func:`windplan.cfd.solver.make_solver`).
+        A CFD engine (:func:`windplan.cfd.engines.make_solver`).
     schedule
         Time-step schedule of every run.
     out_dir

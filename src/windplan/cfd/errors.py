@@ -10,3 +10,7 @@ class CfdError(ValueError):
 
 class EngineUnavailableError(ImportError):
     """A CFD engine whose optional dependencies are not installed; the message says how to install them."""
+
+
+CFD_INSTALL_HINT = 'pip install -e ".[cfd]"'
+XLB_INSTALL_HINT = 'pip install -e ".[xlb]"  (xlb==0.3.1 warp-lang==1.10.1 jax==0.10.1 jaxlib==0.10.1)'

@@ -47,11 +47,11 @@ from typing import Any, Callable
 
 import numpy as np
 
-from windplan.cfd.errors import CfdError, EngineUnavailableError
+from windplan.cfd.errors import CFD_INSTALL_HINT, CfdError, EngineUnavailableError
 from windplan.cfd.inflow import Inflow
+from windplan.cfd.options import EngineOptions
 from windplan.cfd.schedule import Schedule
 from windplan.cfd.solver import (
-    CFD_INSTALL_HINT,
     FlowResult,
     StabilityCheck,
     check_model_domain,
@@ -59,7 +59,7 @@ from windplan.cfd.solver import (
     model_scene_for,
     solve_with,
 )
-from windplan.cfd.units import LatticeUnits, check_finite
+from windplan.cfd.units import LatticeUnits
 from windplan.geometry.scene import Scene
 
 SIDES: tuple[str, ...] = ("periodic", "free_slip")
@@ -516,83 +516,43 @@ class LbmpySimulation:
 
 # --- the solver ----------------------------------------------------------------------------------
 @dataclass
-class LbmpySolver:
+class LbmpySolver(EngineOptions):
     """CPU Lattice-Boltzmann engine (lbmpy): D3Q19 SRT + Smagorinsky LES, fp32, vectorised, OpenMP.
+
+    Takes the shared options of :class:`~windplan.cfd.options.EngineOptions` (``smagorinsky``,
+    ``buffer_cells``, ``sponge_tau``, ``inlet_clearance``, ``initial_noise``,
+    ``max_lattice_velocity``, ``density_bounds``, ``max_density_drift``) and these:
 
     Parameters
     ----------
-    smagorinsky
-        Smagorinsky constant C (0.2 was stable at city scale here; 0 switches the LES off).
     sides
         ``"periodic"`` or ``"free_slip"`` lateral boundaries (y = 0 and y = ny).
     outlet
         ``"fixed_density"`` (rho = 1, default) or ``"extrapolation"``.
-    buffer_cells
-        Sponge length [cells] before the outlet; None picks ``clip(nx // 8, 4, 32)``; 0 disables.
-    sponge_tau
-        Relaxation time reached at the outlet plane (molecular part; the LES adds to it).
-    inlet_clearance
-        Planes at the inlet that must be free of buildings (0 disables the check).
     threads
         OpenMP threads compiled into the kernels; None uses ``OMP_NUM_THREADS`` or min(2, cores).
     vectorize
         ``"auto"`` (AVX-512, else AVX2, else scalar), ``"avx512"``, ``"avx"`` or ``"none"``.
-    initial_noise
-        Amplitude of the seeded Gaussian perturbation of the initial velocity, as a fraction of
-        the inlet's top lattice speed.
-    max_lattice_velocity
-        Peak lattice speed above which a run is rejected.
-    density_bounds
-        Allowed range of the lattice density in fluid cells.
-    max_density_drift
-        Allowed deviation of the mean fluid density from 1.
     cache_dir
         Kernel cache root (``<cache_dir>/cpujit``); None uses ``PYSTENCILS_CACHE_DIR`` or the user cache.
     """
 
-    smagorinsky: float = 0.2
     sides: str = "periodic"
     outlet: str = "fixed_density"
-    buffer_cells: int | None = None
-    sponge_tau: float = 1.0
-    inlet_clearance: int = 1
     threads: int | None = None
     vectorize: str = "auto"
-    initial_noise: float = 0.01
-    max_lattice_velocity: float = 0.3
-    density_bounds: tuple[float, float] = (0.8, 1.2)
-    max_density_drift: float = 0.05
     cache_dir: str | Path | None = None
     name: str = field(default="lbmpy", init=False)
 
     def __post_init__(self) -> None:
-        self.smagorinsky = check_finite("smagorinsky", self.smagorinsky, minimum=0.0)
+        super().__post_init__()
         if self.sides not in SIDES:
             raise CfdError(f"sides must be one of {SIDES}, got {self.sides!r}")
         if self.outlet not in OUTLETS:
             raise CfdError(f"outlet must be one of {OUTLETS}, got {self.outlet!r}")
         if self.vectorize not in VECTORIZE:
             raise CfdError(f"vectorize must be one of {VECTORIZE}, got {self.vectorize!r}")
-        if self.buffer_cells is not None and (isinstance(self.buffer_cells, bool) or int(self.buffer_cells) < 0):
-            raise CfdError(f"buffer_cells must be None or a non-negative integer, got {self.buffer_cells!r}")
-        if int(self.inlet_clearance) < 0:
-            raise CfdError(f"inlet_clearance must be >= 0, got {self.inlet_clearance!r}")
-        self.sponge_tau = check_finite("sponge_tau", self.sponge_tau, minimum=0.5, strict=True)
-        self.initial_noise = check_finite("initial_noise", self.initial_noise, minimum=0.0)
-        self.max_lattice_velocity = check_finite("max_lattice_velocity", self.max_lattice_velocity, minimum=0.0,
-                                                 strict=True)
-        lo, hi = (check_finite("density bound", b, minimum=0.0) for b in self.density_bounds)
-        if not lo < 1.0 < hi:
-            raise CfdError(f"density_bounds must enclose 1, got {self.density_bounds!r}")
-        self.density_bounds = (lo, hi)
-        self.max_density_drift = check_finite("max_density_drift", self.max_density_drift, minimum=0.0, strict=True)
         self.threads = _resolve_threads(self.threads)
-
-    def buffer_cells_for(self, nx: int) -> int:
-        """Sponge length [cells] used on a grid of ``nx`` cells along the wind."""
-        if self.buffer_cells is None:
-            return int(np.clip(nx // 8, 4, 32))
-        return int(self.buffer_cells)
 
     def kernels(self) -> _Kernels:
         """The compiled kernels of this configuration (compiled or loaded on first use)."""
@@ -601,7 +561,7 @@ class LbmpySolver:
     def model_scene(self, scene: Scene, inflow: Inflow) -> Scene:
         """``scene`` rotated into the model frame of ``inflow``, checked against the inlet and the sponge."""
         model = model_scene_for(scene, inflow)
-        check_model_domain(model, self.buffer_cells_for(model.shape[0]), int(self.inlet_clearance))
+        check_model_domain(model, self.buffer_cells_for(model.shape[0]), self.inlet_clearance)
         return model
 
     def prepare(self, scene: Scene, inflow: Inflow, seed: int = 0) -> LbmpySimulation:
@@ -625,8 +585,5 @@ class LbmpySolver:
 
     def summary(self) -> dict[str, Any]:
         """Plain-data options for logs and JSON."""
-        return {"smagorinsky": self.smagorinsky, "sides": self.sides, "outlet": self.outlet,
-                "buffer_cells": self.buffer_cells, "sponge_tau": self.sponge_tau,
-                "inlet_clearance": int(self.inlet_clearance), "threads": self.threads, "vectorize": self.vectorize,
-                "initial_noise": self.initial_noise, "max_lattice_velocity": self.max_lattice_velocity,
-                "density_bounds": list(self.density_bounds), "max_density_drift": self.max_density_drift}
+        return {**self.shared_summary(), "sides": self.sides, "outlet": self.outlet, "threads": self.threads,
+                "vectorize": self.vectorize}

@@ -1,4 +1,5 @@
-"""The engine-neutral interface of the CFD stage: :class:`Solver`, :class:`FlowResult`, :func:`make_solver`.
+"""The engine-neutral interface of the CFD stage: :class:`Solver`, :class:`FlowResult` (engines by name:
+:func:`windplan.cfd.engines.make_solver`).
 
 Every engine solves in the *model frame* (the scene rotated so the wind enters at ``x = 0``
 along ``+x``, :func:`windplan.geometry.rotation.to_model_frame`) and hands back fields in the
@@ -16,7 +17,6 @@ by accident. Callers must reject such results (``result.stable``).
 
 from __future__ import annotations
 
-import importlib.util
 import math
 import time
 from dataclasses import asdict, dataclass, field
@@ -24,16 +24,13 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
-from windplan.cfd.errors import CfdError, EngineUnavailableError
+from windplan.cfd.errors import CfdError
 from windplan.cfd.inflow import Inflow
 from windplan.cfd.schedule import Schedule
 from windplan.cfd.units import LatticeUnits
 from windplan.conventions import FIELD_CHANNELS
 from windplan.geometry.rotation import fields_to_world, to_model_frame
 from windplan.geometry.scene import Scene
-
-CFD_INSTALL_HINT = 'pip install -e ".[cfd]"'
-XLB_INSTALL_HINT = 'pip install -e ".[xlb]"  (xlb==0.3.1 warp-lang==1.10.1 jax==0.10.1 jaxlib==0.10.1)'
 
 
 @dataclass
@@ -389,48 +386,3 @@ def run_schedule(sim: Simulation, model_scene: Scene, scene: Scene, inflow: Infl
         diag.stable, diag.reason = False, "non-finite time averages"
         return FlowResult(unstable_fields(scene), scene, inflow, schedule, diag)
     return FlowResult(world_result(model_scene, scene, mean, tke, sim.units), scene, inflow, schedule, diag)
-
-
-# --- engine selection --------------------------------------------------------------------------
-ENGINES: tuple[str, ...] = ("lbmpy", "xlb")
-
-
-def _require(modules: tuple[str, ...], engine: str, hint: str) -> None:
-    missing = [m for m in modules if importlib.util.find_spec(m) is None]
-    if missing:
-        raise EngineUnavailableError(
-            f"the {engine} engine needs {', '.join(missing)}, which is not installed: run `{hint}`")
-
-
-def make_solver(engine: str = "lbmpy", **options: Any) -> Solver:
-    """The CFD engine named ``engine``, configured with engine-specific ``options``.
-
-    Parameters
-    ----------
-    engine
-        ``"lbmpy"`` (CPU, :class:`windplan.cfd.lbmpy_engine.LbmpySolver`) or ``"xlb"`` (the paper's
-        GPU solver).
-    options
-        Keyword options of the engine's constructor.
-
-    Raises
-    ------
-    CfdError
-        Unknown engine.
-    EngineUnavailableError
-        The engine's optional dependencies are missing; the message gives the install command.
-    """
-    name = str(engine).strip().lower()
-    if name == "lbmpy":
-        _require(("lbmpy", "pystencils"), "lbmpy", CFD_INSTALL_HINT)
-        from windplan.cfd.lbmpy_engine import LbmpySolver
-
-        return LbmpySolver(**options)
-    if name == "xlb":
-        _require(("xlb", "warp", "jax"), "xlb", XLB_INSTALL_HINT)
-        if importlib.util.find_spec("windplan.cfd.xlb_engine") is None:
-            raise EngineUnavailableError("the xlb engine is not part of this windplan version yet (issue 3)")
-        from windplan.cfd.xlb_engine import XlbSolver  # type: ignore[import-not-found]
-
-        return XlbSolver(**options)
-    raise CfdError(f"unknown CFD engine {engine!r}; choose one of {ENGINES}")

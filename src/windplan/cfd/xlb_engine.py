@@ -65,15 +65,15 @@ import io
 import threading
 import time
 from dataclasses import dataclass, field
-from typing import Any, Callable
+from typing import Any, Callable, ClassVar
 
 import numpy as np
 
-from windplan.cfd.errors import CfdError, EngineUnavailableError
+from windplan.cfd.errors import XLB_INSTALL_HINT, CfdError, EngineUnavailableError
 from windplan.cfd.inflow import Inflow
+from windplan.cfd.options import EngineOptions
 from windplan.cfd.schedule import Schedule
 from windplan.cfd.solver import (
-    XLB_INSTALL_HINT,
     FlowResult,
     StabilityCheck,
     check_model_domain,
@@ -81,7 +81,7 @@ from windplan.cfd.solver import (
     model_scene_for,
     solve_with,
 )
-from windplan.cfd.units import LatticeUnits, check_finite
+from windplan.cfd.units import LatticeUnits
 from windplan.geometry.scene import Scene
 
 COLLISIONS: tuple[str, ...] = ("smagorinsky", "kbc", "bgk")
@@ -421,14 +421,15 @@ class XlbSimulation:
 
 # --- the solver ----------------------------------------------------------------------------------
 @dataclass
-class XlbSolver:
+class XlbSolver(EngineOptions):
     """XLB Lattice-Boltzmann engine (JAX backend): D3Q19 Smagorinsky-BGK, fp32, log-law inlet, free-slip top.
+
+    Takes the shared options of :class:`~windplan.cfd.options.EngineOptions`, ``smagorinsky``
+    converted for XLB (used by ``collision="smagorinsky"`` only) and ``inlet_clearance`` at
+    least 1 (the inlet nodes must be fluid), and these:
 
     Parameters
     ----------
-    smagorinsky
-        Smagorinsky constant C in lbmpy's (Hou et al.) convention, converted for XLB (0.2 as in
-        the lbmpy engine); used by ``collision="smagorinsky"`` only.
     collision
         ``"smagorinsky"`` (XLB SmagorinskyLESBGK), ``"kbc"`` (XLB KBC, needs D3Q27) or ``"bgk"``.
     lattice
@@ -436,41 +437,21 @@ class XlbSolver:
     outlet
         ``"pressure"`` (XLB RegularizedBC at rho = 1, default) or ``"extrapolation"`` (XLB
         ExtrapolationOutflowBC).
-    buffer_cells
-        Sponge length [cells] before the outlet; None picks ``clip(nx // 8, 4, 32)``; 0 disables.
-    sponge_tau
-        Molecular relaxation time reached at the outlet plane (the LES adds to it).
-    inlet_clearance
-        Planes at the inlet that must be free of buildings (>= 1: the inlet nodes must be fluid).
     backend
         ``"jax"`` (the only one: XLB's JAX backend runs on CPU, one GPU or several).
-    initial_noise
-        Amplitude of the seeded Gaussian perturbation of the initial velocity, as a fraction of
-        the inlet's top lattice speed.
-    max_lattice_velocity
-        Peak lattice speed above which a run is rejected.
-    density_bounds
-        Allowed range of the lattice density in interior fluid nodes.
-    max_density_drift
-        Allowed deviation of the mean interior fluid density from 1.
     """
 
-    smagorinsky: float = 0.2
+    MIN_INLET_CLEARANCE: ClassVar[int] = 1
+    INLET_CLEARANCE_WHY: ClassVar[str] = " for XLB (its inlet nodes must be fluid)"
+
     collision: str = "smagorinsky"
     lattice: str | None = None
     outlet: str = "pressure"
-    buffer_cells: int | None = None
-    sponge_tau: float = 1.0
-    inlet_clearance: int = 1
     backend: str = "jax"
-    initial_noise: float = 0.01
-    max_lattice_velocity: float = 0.3
-    density_bounds: tuple[float, float] = (0.8, 1.2)
-    max_density_drift: float = 0.05
     name: str = field(default="xlb", init=False)
 
     def __post_init__(self) -> None:
-        self.smagorinsky = check_finite("smagorinsky", self.smagorinsky, minimum=0.0)
+        super().__post_init__()
         if self.collision not in COLLISIONS:
             raise CfdError(f"collision must be one of {COLLISIONS}, got {self.collision!r}")
         if self.lattice is not None and self.lattice not in LATTICES:
@@ -483,21 +464,6 @@ class XlbSolver:
             raise CfdError(
                 f"backend must be one of {BACKENDS}, got {self.backend!r}: the free-slip top and the sponge of this "
                 "engine are JAX code (XLB's Warp backend would need them as Warp kernels)")
-        if self.buffer_cells is not None and (isinstance(self.buffer_cells, bool) or int(self.buffer_cells) < 0
-                                              or int(self.buffer_cells) != self.buffer_cells):
-            raise CfdError(f"buffer_cells must be None or a non-negative integer, got {self.buffer_cells!r}")
-        if isinstance(self.inlet_clearance, bool) or int(self.inlet_clearance) < 1:
-            raise CfdError(f"inlet_clearance must be >= 1 for XLB (its inlet nodes must be fluid), "
-                           f"got {self.inlet_clearance!r}")
-        self.sponge_tau = check_finite("sponge_tau", self.sponge_tau, minimum=0.5, strict=True)
-        self.initial_noise = check_finite("initial_noise", self.initial_noise, minimum=0.0)
-        self.max_lattice_velocity = check_finite("max_lattice_velocity", self.max_lattice_velocity, minimum=0.0,
-                                                 strict=True)
-        lo, hi = (check_finite("density bound", b, minimum=0.0) for b in self.density_bounds)
-        if not lo < 1.0 < hi:
-            raise CfdError(f"density_bounds must enclose 1, got {self.density_bounds!r}")
-        self.density_bounds = (lo, hi)
-        self.max_density_drift = check_finite("max_density_drift", self.max_density_drift, minimum=0.0, strict=True)
 
     @property
     def lattice_name(self) -> str:
@@ -506,16 +472,10 @@ class XlbSolver:
             return self.lattice
         return "D3Q27" if self.collision == "kbc" else "D3Q19"
 
-    def buffer_cells_for(self, nx: int) -> int:
-        """Sponge length [cells] used on a grid of ``nx`` cells along the wind."""
-        if self.buffer_cells is None:
-            return int(np.clip(nx // 8, 4, 32))
-        return int(self.buffer_cells)
-
     def model_scene(self, scene: Scene, inflow: Inflow) -> Scene:
         """``scene`` rotated into the model frame of ``inflow``, checked against the inlet, sponge and outlet."""
         model = model_scene_for(scene, inflow)
-        check_model_domain(model, self.buffer_cells_for(model.shape[0]), int(self.inlet_clearance))
+        check_model_domain(model, self.buffer_cells_for(model.shape[0]), self.inlet_clearance)
         if model.occupancy[-1].any():
             raise CfdError("buildings touch the outlet plane (the XLB outlet nodes must be fluid); "
                            "pad the domain downstream")
@@ -537,8 +497,5 @@ class XlbSolver:
 
     def summary(self) -> dict[str, Any]:
         """Plain-data options for logs and JSON."""
-        return {"smagorinsky": self.smagorinsky, "collision": self.collision, "lattice": self.lattice_name,
-                "outlet": self.outlet, "buffer_cells": self.buffer_cells, "sponge_tau": self.sponge_tau,
-                "inlet_clearance": int(self.inlet_clearance), "backend": self.backend,
-                "initial_noise": self.initial_noise, "max_lattice_velocity": self.max_lattice_velocity,
-                "density_bounds": list(self.density_bounds), "max_density_drift": self.max_density_drift}
+        return {**self.shared_summary(), "collision": self.collision, "lattice": self.lattice_name,
+                "outlet": self.outlet, "backend": self.backend}

@@ -1,4 +1,8 @@
-"""Errors and warnings of the geometry stage."""
+"""Errors and warnings of the geometry stage, and :func:`check_positive` for its inputs."""
+
+from __future__ import annotations
+
+import math
 
 
 class GeometryError(ValueError):
@@ -7,3 +11,14 @@ class GeometryError(ValueError):
 
 class GeometryWarning(UserWarning):
     """Geometry that was accepted but changed or suspicious (clipped, empty, repaired)."""
+
+
+def check_positive(name: str, value: float) -> float:
+    """Return ``value`` as a float if it is a finite number > 0, else raise :class:`GeometryError`."""
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        raise GeometryError(f"{name} must be a positive number of metres, got {value!r}") from None
+    if not math.isfinite(number) or number <= 0.0:
+        raise GeometryError(f"{name} must be a positive finite number, got {value!r}")
+    return number

@@ -13,8 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
-from windplan.geometry.errors import GeometryError, GeometryWarning
-from windplan.geometry.scene import Box, Scene, check_positive, grid_shape
+from windplan.geometry.errors import GeometryError, GeometryWarning, check_positive
+from windplan.geometry.scene import Box, Scene, grid_shape
 
 
 def load_mesh(path: str | Path, scale: float = 1.0, repair: bool = True):

@@ -41,8 +41,7 @@ from pyproj.database import query_utm_crs_info
 from shapely.geometry import MultiPolygon, Polygon
 from shapely.geometry.base import BaseGeometry
 
-from windplan.geometry.errors import GeometryError
-from windplan.geometry.scene import check_positive
+from windplan.geometry.errors import GeometryError, check_positive
 
 #: The public Overpass endpoint; any compatible server can be passed instead.
 OVERPASS_URL = "https://overpass-api.de/api/interpreter"

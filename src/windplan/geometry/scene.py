@@ -12,18 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from windplan.geometry.errors import GeometryError, GeometryWarning
-
-
-def check_positive(name: str, value: float) -> float:
-    """Return ``value`` as a float if it is a finite number > 0, else raise :class:`GeometryError`."""
-    try:
-        number = float(value)
-    except (TypeError, ValueError):
-        raise GeometryError(f"{name} must be a positive number of metres, got {value!r}") from None
-    if not math.isfinite(number) or number <= 0.0:
-        raise GeometryError(f"{name} must be a positive finite number, got {value!r}")
-    return number
+from windplan.geometry.errors import GeometryError, GeometryWarning, check_positive
 
 
 def check_shape(shape: Any) -> tuple[int, int, int]:

@@ -14,7 +14,7 @@ from typing import Literal
 import numpy as np
 from scipy import ndimage
 
-from windplan.geometry.scene import check_positive
+from windplan.geometry.errors import check_positive
 
 Method = Literal["edt", "scipy"]
 

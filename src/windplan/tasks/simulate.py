@@ -15,7 +15,8 @@ from windplan.cfd.errors import CfdError
 from windplan.cfd.inflow import Inflow
 from windplan.cfd.schedule import Schedule, flow_through_steps
 from windplan.cfd.shards import write_shard
-from windplan.cfd.solver import Solver, make_solver
+from windplan.cfd.engines import make_solver
+from windplan.cfd.solver import Solver
 from windplan.geometry import Scene
 from windplan.tasks.scenario import build_scene, osm_load_options
 
