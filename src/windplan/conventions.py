@@ -30,6 +30,10 @@ Wind direction
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
+import numpy as np
+
 AXES: tuple[str, str, str] = ("x", "y", "z")
 
 #: Flow channels in stacked order: velocity components in the frame of the grid, then TKE.
@@ -47,3 +51,27 @@ UNITS: dict[str, str] = {
     "k": "m^2/s^2",
     "t": "s",
 }
+
+
+def cell_index(points: np.ndarray | Sequence[float], origin: np.ndarray | Sequence[float], dx: float,
+               shape: Sequence[int]) -> np.ndarray:
+    """Index ``(i, j, k)`` of the cell containing each point, clipped into the grid.
+
+    Parameters
+    ----------
+    points
+        ``(..., 3)`` [m], world coordinates on the grid's axes.
+    origin
+        ``(3,)`` [m], the grid's lower corner.
+    dx
+        Cell size [m].
+    shape
+        ``(nx, ny, nz)``.
+
+    Returns
+    -------
+    int64 ``(..., 3)``: ``floor((p - origin) / dx)`` clipped to ``[0, n - 1]``, so a point on an
+    upper face belongs to the last cell (callers that must refuse points outside check first).
+    """
+    idx = np.floor((np.asarray(points, dtype=float) - np.asarray(origin, dtype=float)) / dx).astype(np.int64)
+    return np.clip(idx, 0, np.asarray(shape, dtype=np.int64) - 1)

@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
+from windplan.conventions import cell_index
 from windplan.flight.log import FlightLog
 from windplan.flight.score import cumulative
 from windplan.planning import Plan
@@ -46,7 +47,7 @@ def plot_flights(challenge: np.ndarray, occupancy: np.ndarray, dx: float, origin
     origin = np.asarray(origin, float)
     nx, ny, nz = challenge.shape
     z_mean = float(np.mean([log.target[:, 2].mean() for _, logs in flights.values() for log in logs]))
-    k = int(np.clip(np.floor((z_mean - origin[2]) / dx), 0, nz - 1))
+    k = int(cell_index((origin[0], origin[1], z_mean), origin, dx, challenge.shape)[2])
     extent = (origin[0], origin[0] + nx * dx, origin[1], origin[1] + ny * dx)
     field = np.where(np.isfinite(challenge[:, :, k]), challenge[:, :, k], np.nan)
     fig, ax = plt.subplots(figsize=(9, 9 * ny / nx + 1.2), constrained_layout=True)

@@ -28,6 +28,7 @@ from typing import Any
 
 import numpy as np
 
+from windplan.conventions import cell_index
 from windplan.flight.errors import FlightError
 from windplan.flight.log import FlightLog
 
@@ -41,8 +42,7 @@ def _challenge_at(challenge: np.ndarray, points: np.ndarray, dx: float, origin: 
     finite = np.isfinite(c)
     if not finite.any():
         raise FlightError("the challenge field has no finite (fluid) cell")
-    idx = np.floor((np.asarray(points, float) - np.asarray(origin, float)) / dx).astype(np.int64)
-    idx = np.clip(idx, 0, np.array(c.shape) - 1)
+    idx = cell_index(points, origin, dx, c.shape)
     values = c[idx[:, 0], idx[:, 1], idx[:, 2]]
     inside = ~np.isfinite(values)
     values = np.where(inside, c[finite].max(), values)

@@ -12,6 +12,7 @@ from typing import Any
 
 import numpy as np
 
+from windplan.conventions import cell_index
 from windplan.geometry.errors import GeometryError, GeometryWarning, check_positive
 
 
@@ -145,8 +146,7 @@ class Scene:
             raise GeometryError(f"a point needs three finite coordinates [m], got {point!r}")
         if not self.bounds.contains(p):
             raise GeometryError(f"point {tuple(p)} lies outside the domain {self.bounds.as_dict()}")
-        idx = np.floor((p - np.asarray(self.origin)) / self.dx).astype(int)
-        idx = np.minimum(idx, np.asarray(self.shape) - 1)  # a point on the upper face
+        idx = cell_index(p, self.origin, self.dx, self.shape)
         return int(idx[0]), int(idx[1]), int(idx[2])
 
     # --- derived fields ------------------------------------------------------------------

@@ -7,6 +7,7 @@ import math
 import numpy as np
 from scipy import ndimage
 
+from windplan.conventions import cell_index
 from windplan.geometry.sdf import signed_distance
 from windplan.planning.errors import PlanningError
 
@@ -68,8 +69,7 @@ class ClearanceChecker:
         p = np.atleast_2d(np.asarray(points, dtype=float))
         ok = np.all((p >= self.origin) & (p <= self.upper), axis=1)
         ok &= p[:, 2] >= self.origin[2] + self.radius
-        idx = np.floor((p - self.origin) / self.dx).astype(np.int64)
-        idx = np.clip(idx, 0, np.asarray(self.occupancy.shape) - 1)
+        idx = cell_index(p, self.origin, self.dx, self.occupancy.shape)
         ok &= ~self.occupancy[idx[:, 0], idx[:, 1], idx[:, 2]]
         ok &= self.distance(p) >= self.radius + margin
         return ok

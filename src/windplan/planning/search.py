@@ -108,6 +108,7 @@ from typing import Literal
 
 import numpy as np
 
+from windplan.conventions import cell_index
 from windplan.geometry.scene import Box
 from windplan.planning import _kernels
 from windplan.planning.errors import PlanningError
@@ -190,7 +191,7 @@ def check_endpoint(
         raise PlanningError(f"{name} {tuple(p)} lies outside the domain {domain.as_dict()}")
     if corridor is not None and not corridor.contains(p):
         raise PlanningError(f"{name} {tuple(p)} lies outside the corridor {corridor.as_dict()}")
-    idx = point_to_index(p, org, dx, shape)
+    idx = cell_index(p, org, dx, shape)
     if impassable[tuple(idx)]:
         raise PlanningError(f"{name} cell {tuple(int(v) for v in idx)} is impassable: it lies inside a building")
     return p, idx
@@ -218,12 +219,6 @@ def check_cost(cost: np.ndarray, name: str = "cost") -> np.ndarray:
             f"minimum {c.min()!r}"
         )
     return c
-
-
-def point_to_index(point: np.ndarray, origin: np.ndarray, dx: float, shape: tuple[int, ...]) -> np.ndarray:
-    """Index ``(i, j, k)`` of the cell containing ``point`` [m] (upper faces belong to the last cell)."""
-    idx = np.floor((point - origin) / dx).astype(np.int64)
-    return np.minimum(np.maximum(idx, 0), np.asarray(shape) - 1)
 
 
 def corridor_index_bounds(
@@ -550,7 +545,7 @@ def polyline_cost(
         n = max(1, int(math.ceil(length / h)))
         s = np.linspace(0.0, 1.0, n + 1)[:, None]
         q = a + s * d
-        idx = point_to_index(q, org, dx, c.shape)
+        idx = cell_index(q, org, dx, c.shape)
         v = c[idx[:, 0], idx[:, 1], idx[:, 2]]
         total += float(np.trapezoid(v, dx=length / n))
     return total
