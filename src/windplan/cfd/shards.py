@@ -26,7 +26,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import tempfile
 import time
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -37,6 +36,7 @@ import numpy as np
 
 from windplan import __version__
 from windplan.conventions import FIELD_CHANNELS
+from windplan.files import atomic_path
 
 SCHEMA = "windplan.cfd-shard"
 SCHEMA_VERSION = 1
@@ -138,32 +138,19 @@ def write_shard(path: str | os.PathLike[str], samples: Sequence[Sample], flow_dt
         s.validate()
         if flow_dtype == "float16" and np.abs(s.fields).max() > np.finfo(np.float16).max:
             raise ShardError(f"sample {s.sample_id!r}: values exceed the float16 range")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp_name = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    tmp = Path(tmp_name)
-    try:
-        with h5py.File(tmp, "w") as f:
-            f.attrs.update(schema=SCHEMA, schema_version=SCHEMA_VERSION, windplan_version=__version__,
-                           created_utc=time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()))
-            root = f.create_group("samples")
-            for s in samples:
-                g = root.create_group(s.sample_id)
-                grid = s.occupancy.shape
-                opts = {"chunks": grid, "compression": "gzip", "compression_opts": 4, "shuffle": True}
-                g.create_dataset("sdf", data=np.asarray(s.sdf, np.float32), **opts)
-                g.create_dataset("occupancy", data=np.asarray(s.occupancy, np.uint8), **opts)
-                for name, arr in zip(FIELD_CHANNELS, s.fields):
-                    g.create_dataset(name, data=np.asarray(arr, flow_dtype), **opts)
-                g.attrs.update({k: _h5_value(v) for k, v in s.attrs.items()})
-        # mkstemp makes the file private (0600); a dataset is meant to be shared.
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
+    with atomic_path(path) as tmp, h5py.File(tmp, "w") as f:
+        f.attrs.update(schema=SCHEMA, schema_version=SCHEMA_VERSION, windplan_version=__version__,
+                       created_utc=time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()))
+        root = f.create_group("samples")
+        for s in samples:
+            g = root.create_group(s.sample_id)
+            grid = s.occupancy.shape
+            opts = {"chunks": grid, "compression": "gzip", "compression_opts": 4, "shuffle": True}
+            g.create_dataset("sdf", data=np.asarray(s.sdf, np.float32), **opts)
+            g.create_dataset("occupancy", data=np.asarray(s.occupancy, np.uint8), **opts)
+            for name, arr in zip(FIELD_CHANNELS, s.fields):
+                g.create_dataset(name, data=np.asarray(arr, flow_dtype), **opts)
+            g.attrs.update({k: _h5_value(v) for k, v in s.attrs.items()})
     return path
 
 

@@ -9,6 +9,8 @@ from typing import Any
 
 import numpy as np
 
+from windplan.files import atomic_path
+
 NOFLY_FORMAT = "windplan.nofly"
 NOFLY_VERSION = 1
 
@@ -38,15 +40,12 @@ class NoFlyZone:
     meta: dict[str, Any]
 
     def save(self, path: str | os.PathLike[str]) -> None:
-        """Write an ``.npz`` with the mask, spacing, origin, threshold and JSON metadata."""
-        np.savez_compressed(
-            path,
-            mask=self.mask,
-            dx=np.float64(self.dx),
-            origin=np.asarray(self.origin, dtype=np.float64),
-            threshold=np.float64(self.threshold),
-            meta=np.asarray(json.dumps({"format": NOFLY_FORMAT, "version": NOFLY_VERSION, **self.meta})),
-        )
+        """Write an ``.npz`` with the mask, spacing, origin, threshold and JSON metadata (atomically)."""
+        with atomic_path(path) as tmp, open(tmp, "wb") as fh:  # a file, not a name: savez would append .npz
+            np.savez_compressed(fh, mask=self.mask, dx=np.float64(self.dx),
+                                origin=np.asarray(self.origin, dtype=np.float64), threshold=np.float64(self.threshold),
+                                meta=np.asarray(json.dumps({"format": NOFLY_FORMAT, "version": NOFLY_VERSION,
+                                                            **self.meta})))
 
     @classmethod
     def load(cls, path: str | os.PathLike[str]) -> NoFlyZone:

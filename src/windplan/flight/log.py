@@ -18,13 +18,12 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from windplan.files import atomic_path
 from windplan.flight.errors import FlightError
 
 LOG_FORMAT = "windplan.flight_log"
@@ -96,24 +95,17 @@ class FlightLog:
         return len(self.events_of("contact"))
 
     def save(self, path: str | os.PathLike[str]) -> None:
-        """Write the log atomically (temporary file in the same folder, then rename)."""
-        path = Path(path)
+        """Write the log (atomically: :func:`windplan.files.atomic_path`)."""
         header = json.dumps({"format": LOG_FORMAT, "version": LOG_VERSION, "meta": self.meta, "events": self.events})
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".npz", dir=path.parent)
-        os.close(fd)
-        try:
-            np.savez_compressed(tmp, header=np.array(header), **{k: getattr(self, k) for k in _ARRAYS})
-            os.chmod(tmp, 0o644)
-            os.replace(tmp, path)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
+        with atomic_path(path) as tmp, open(tmp, "wb") as fh:  # a file, not a name: savez would append .npz
+            np.savez_compressed(fh, header=np.array(header), **{k: getattr(self, k) for k in _ARRAYS})
 
     def save_csv(self, path: str | os.PathLike[str]) -> None:
         """Columns ``t, x, y, z, vx, vy, vz, qx, qy, qz, qw, wx, wy, wz, tx, ty, tz`` (SI units)."""
         cols = ["t", "x", "y", "z", "vx", "vy", "vz", "qx", "qy", "qz", "qw", "wx", "wy", "wz", "tx", "ty", "tz"]
         table = np.column_stack([self.t, self.position, self.velocity, self.attitude, self.angular_velocity, self.target])
-        np.savetxt(path, table, delimiter=",", header=",".join(cols), comments="", fmt="%.6f")
+        with atomic_path(path) as tmp:
+            np.savetxt(tmp, table, delimiter=",", header=",".join(cols), comments="", fmt="%.6f")
 
 
 def load_flight_log(path: str | os.PathLike[str]) -> FlightLog:

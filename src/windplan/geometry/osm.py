@@ -23,7 +23,6 @@ from __future__ import annotations
 import math
 import os
 import re
-import tempfile
 import urllib.error
 import urllib.parse
 import urllib.request
@@ -41,6 +40,7 @@ from pyproj.database import query_utm_crs_info
 from shapely.geometry import MultiPolygon, Polygon
 from shapely.geometry.base import BaseGeometry
 
+from windplan.files import atomic_path
 from windplan.geometry.errors import GeometryError, check_positive
 
 #: The public Overpass endpoint; any compatible server can be passed instead.
@@ -700,17 +700,8 @@ def fetch_overpass(
         # Overpass reports a server-side timeout or memory limit inside a 200 response.
         raise GeometryError(f"Overpass at {url} reported an error instead of data; {offline}")
 
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", suffix=".part", dir=out.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(body)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, out)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with atomic_path(out) as tmp:
+        tmp.write_bytes(body)
     return out
 
 

@@ -29,6 +29,7 @@ from windplan.conventions import FIELD_CHANNELS
 from windplan.data.errors import DataError
 from windplan.data.stats import NormStats, speed_scale_factors
 from windplan.data.transforms import fit_grid, padded_shape, unfit_grid
+from windplan.files import atomic_path
 from windplan.geometry.rotation import fields_to_world, to_model_frame
 from windplan.geometry.scene import Scene
 from windplan.model.film_unet import FilmUNet
@@ -87,11 +88,9 @@ class Surrogate:
         """Write a slim surrogate file (description and weights, no optimizer state) that
         :func:`load_surrogate` reads like a training checkpoint."""
         path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(f".{path.name}.tmp")
-        torch.save({CHECKPOINT_KEY: self.describe(),
-                    "state_dict": {f"net.{k}": v.cpu() for k, v in self.net.state_dict().items()}}, tmp)
-        os.replace(tmp, path)  # never leave a truncated file under the final name
+        with atomic_path(path) as tmp:
+            torch.save({CHECKPOINT_KEY: self.describe(),
+                        "state_dict": {f"net.{k}": v.cpu() for k, v in self.net.state_dict().items()}}, tmp)
         return path
 
     # --- prediction ----------------------------------------------------------------------

@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 from scipy.interpolate import BSpline
 
+from windplan.files import atomic_path
 from windplan.geometry.scene import Box
 from windplan.planning.crazyflie import Poly4DPiece, fit_poly4d
 from windplan.planning.errors import PlanningError
@@ -114,14 +115,15 @@ class Plan:
         }
 
     def save_json(self, path: str | os.PathLike[str], sample_dt: float = 0.1) -> None:
-        """Write the versioned JSON plan."""
-        with open(path, "w", encoding="utf-8") as fh:
-            json.dump(self.to_dict(sample_dt), fh, indent=1)
+        """Write the versioned JSON plan (atomically: :func:`windplan.files.atomic_path`)."""
+        text = json.dumps(self.to_dict(sample_dt), indent=1)
+        with atomic_path(path) as tmp:
+            tmp.write_text(text, encoding="utf-8")
 
     def save_csv(self, path: str | os.PathLike[str], dt: float = 0.05) -> None:
         """Write trajectory samples every ``dt`` [s] as CSV columns ``t, x, y, z`` [s, m]."""
         t, pos = self.trajectory.sample(dt)
-        with open(path, "w", newline="", encoding="utf-8") as fh:
+        with atomic_path(path) as tmp, open(tmp, "w", newline="", encoding="utf-8") as fh:
             w = csv.writer(fh)
             w.writerow(["t", "x", "y", "z"])
             for ti, p in zip(t, pos):
