@@ -162,7 +162,8 @@ def _h5_value(value: Any) -> Any:
     return value
 
 
-def _check_root(f: Any, path: Path) -> None:
+def check_header(f: Any, path: str | os.PathLike[str]) -> None:
+    """Refuse an open HDF5 file that is not a windplan shard of the schema version this code reads (ShardError)."""
     if f.attrs.get("schema") != SCHEMA or "samples" not in f:
         raise ShardError(f"{path} is not a windplan CFD shard (schema {f.attrs.get('schema')!r})")
     version = int(f.attrs.get("schema_version", -1))
@@ -191,7 +192,7 @@ def sample_ids(path: str | os.PathLike[str]) -> list[str]:
     path = Path(path)
     try:
         with h5py.File(path, "r") as f:
-            _check_root(f, path)
+            check_header(f, path)
             return list(f["samples"].keys())
     except OSError as exc:
         raise ShardError(f"cannot open shard {path}: {exc}") from exc
@@ -207,7 +208,7 @@ def iter_samples(path: str | os.PathLike[str]) -> Iterator[Sample]:
     except OSError as exc:
         raise ShardError(f"cannot open shard {path}: {exc}") from exc
     with f:
-        _check_root(f, path)
+        check_header(f, path)
         for sid in f["samples"]:
             yield read_group(f["samples"][sid], where=f" in {path.name}")
 

@@ -8,9 +8,8 @@ is in physical units; the LightningModule normalises with the statistics it carr
 
 from __future__ import annotations
 
-import math
-
 import logging
+import math
 import os
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
@@ -21,7 +20,7 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset
 
-from windplan.cfd.shards import ARRAYS, SAMPLE_ATTRS, SCHEMA, SCHEMA_VERSION, ShardError, list_shards, read_group
+from windplan.cfd.shards import ARRAYS, SAMPLE_ATTRS, ShardError, check_header, list_shards, read_group
 from windplan.data.errors import DataError
 from windplan.data.frames import model_frame_sample
 from windplan.data.transforms import fit_grid, mirror_y
@@ -55,15 +54,6 @@ class Skipped:
     shard: Path
     sample_id: str | None
     reason: str
-
-
-def _check_shard(f: Any, path: Path) -> None:
-    """Refuse a file that is not a windplan shard of the schema version this code reads."""
-    if f.attrs.get("schema") != SCHEMA or "samples" not in f:
-        raise ShardError(f"{path} is not a windplan CFD shard (schema {f.attrs.get('schema')!r})")
-    version = int(f.attrs.get("schema_version", -1))
-    if version != SCHEMA_VERSION:
-        raise ShardError(f"{path} has schema version {version}; this windplan reads version {SCHEMA_VERSION}")
 
 
 def _ref_of(group: Any, path: Path) -> SampleRef:
@@ -125,7 +115,7 @@ def index_shards(directory: str | os.PathLike[str], check_finite: bool = True, d
             continue
         with f:
             try:
-                _check_shard(f, path)
+                check_header(f, path)
             except ShardError as exc:
                 skipped.append(Skipped(path, None, str(exc)))
                 log.warning("skipping shard %s: %s", path, exc)
