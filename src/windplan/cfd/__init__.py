@@ -8,7 +8,7 @@ stability verdict. lbmpy and pystencils are imported only when an engine is buil
 """
 
 from windplan.cfd.engines import make_solver
-from windplan.cfd.errors import CfdError, EngineUnavailableError
+from windplan.cfd.errors import CfdError, EngineFailure, EngineUnavailableError
 from windplan.cfd.inflow import KAPPA, Inflow
 from windplan.cfd.schedule import Schedule, flow_through_steps
 from windplan.cfd.solver import Diagnostics, FlowResult, Solver
@@ -19,6 +19,7 @@ __all__ = [
     "KAPPA",
     "CfdError",
     "Diagnostics",
+    "EngineFailure",
     "EngineUnavailableError",
     "FlowResult",
     "Inflow",

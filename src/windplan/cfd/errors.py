@@ -12,5 +12,10 @@ class EngineUnavailableError(ImportError):
     """A CFD engine whose optional dependencies are not installed; the message says how to install them."""
 
 
+class EngineFailure(RuntimeError):
+    """The engine itself failed during a run (a bug, out of memory, a kernel or XLA error): not a physical
+    instability, so a campaign never records the sample as rejected and a resume runs it again."""
+
+
 CFD_INSTALL_HINT = 'pip install -e ".[cfd]"'
 XLB_INSTALL_HINT = 'pip install -e ".[xlb]"  (xlb==0.3.1 warp-lang==1.10.1 jax==0.10.1 jaxlib==0.10.1)'

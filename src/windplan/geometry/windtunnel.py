@@ -34,8 +34,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from windplan.geometry.errors import GeometryError
-from windplan.geometry.scene import Box, Scene, check_positive, extrude, grid_shape
+from windplan.geometry.errors import GeometryError, check_positive
+from windplan.geometry.scene import Box, Scene, extrude, grid_shape
 
 TUNNEL_EXTENT: tuple[float, float, float] = (5.0, 3.0, 3.0)
 """Domain size [m] of the wind-tunnel scenes along x, y, z."""
