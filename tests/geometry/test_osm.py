@@ -22,15 +22,13 @@ from windplan.geometry.osm import (
     Building,
     LoadReport,
     building_heights,
-    fetch_overpass,
     load_buildings,
-    load_buildings_online,
-    overpass_query,
     parse_length,
     parse_levels,
     repair_polygon,
     utm_crs,
 )
+from windplan.geometry.overpass import fetch_overpass, load_buildings_online, overpass_query
 
 DATA = Path(__file__).resolve().parents[2] / "data" / "osm"
 HELSINKI = DATA / "helsinki_centre.osm.pbf"
