@@ -1,25 +1,23 @@
 """Fly plans and score them:  python fly.py plan=<plan.json | plan.py run dir> backend=sim trials=3"""
 
 import os
-import sys
 from pathlib import Path
 
 import hydra
 from omegaconf import DictConfig
 
+from windplan.tasks.cli import main, refusals
+
 os.environ.setdefault("WINDPLAN_ROOT", str(Path(__file__).resolve().parent))
 
 
 @hydra.main(version_base="1.3", config_path="conf", config_name="fly")
-def main(cfg: DictConfig) -> None:
-    from windplan.flight import FlightError
-    from windplan.tasks.fly import FlyTaskError, run
+@refusals
+def task(cfg: DictConfig) -> None:
+    from windplan.tasks.fly import run
 
-    try:
-        run(cfg)
-    except (FlyTaskError, FlightError) as exc:
-        sys.exit(f"fly.py: {exc}")
+    run(cfg)
 
 
 if __name__ == "__main__":
-    main()
+    main(task)

@@ -6,11 +6,14 @@ from pathlib import Path
 import hydra
 from omegaconf import DictConfig
 
+from windplan.tasks.cli import main, refusals
+
 os.environ.setdefault("WINDPLAN_ROOT", str(Path(__file__).resolve().parent))
 
 
 @hydra.main(version_base="1.3", config_path="conf", config_name="train")
-def main(cfg: DictConfig) -> float | None:
+@refusals
+def task(cfg: DictConfig) -> float | None:
     from windplan.tasks.train import run
 
     result = run(cfg)
@@ -20,4 +23,4 @@ def main(cfg: DictConfig) -> float | None:
 
 
 if __name__ == "__main__":
-    main()
+    main(task)

@@ -5,7 +5,6 @@ import subprocess
 import sys
 from pathlib import Path
 
-import numpy as np
 import pytest
 from hydra import compose, initialize_config_dir
 
@@ -97,8 +96,8 @@ def test_a_plan_leaving_the_geofence_or_meeting_another_wind_is_refused(plan_dir
 def test_fly_py_exits_nonzero_with_the_reason(tmp_path):
     proc = subprocess.run([sys.executable, str(REPO / "fly.py"), f"plan={tmp_path / 'nope.json'}", "backend=none",
                            f"hydra.run.dir={tmp_path / 'run'}"], check=False, capture_output=True, text=True, timeout=120)
-    assert proc.returncode == 1 and "fly.py: plan file" in proc.stderr and "does not exist" in proc.stderr
-    assert np.all([not p.name.startswith("flight_") for p in (tmp_path / "run").glob("*")])
+    assert proc.returncode == 1 and proc.stderr.strip().splitlines()[-1].startswith("error: plan file")
+    assert "does not exist" in proc.stderr and not (tmp_path / "run").exists()  # a refusal leaves no run directory
 
 
 @pytest.fixture()

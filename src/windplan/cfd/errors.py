@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
+from windplan.errors import WindplanError
 
-class CfdError(ValueError):
+
+class CfdError(WindplanError, ValueError):
     """Bad CFD input: a negative or NaN wind speed, a blocked inlet, a grid too small for the outlet buffer,
     an unknown engine or option."""
 
 
-class EngineUnavailableError(ImportError):
+class EngineUnavailableError(WindplanError, ImportError):
     """A CFD engine whose optional dependencies are not installed; the message says how to install them."""
 
 

@@ -36,6 +36,7 @@ import numpy as np
 
 from windplan import __version__
 from windplan.conventions import FIELD_CHANNELS
+from windplan.errors import WindplanError
 from windplan.files import atomic_path
 
 SCHEMA = "windplan.cfd-shard"
@@ -62,7 +63,7 @@ SAMPLE_ATTRS: dict[str, str] = {
 }
 
 
-class ShardError(ValueError):
+class ShardError(WindplanError, ValueError):
     """A shard or sample that does not follow the schema (named in the message)."""
 
 

@@ -1,5 +1,7 @@
 """Errors of the data stage."""
 
+from windplan.errors import WindplanError
 
-class DataError(ValueError):
+
+class DataError(WindplanError, ValueError):
     """A dataset that cannot serve training: no usable samples, an empty split, a bad option."""

@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from windplan.conventions import cell_index
+from windplan.errors import plural
 from windplan.flight.log import FlightLog
 from windplan.flight.score import cumulative
 from windplan.planning import Plan
@@ -65,7 +66,7 @@ def plot_flights(challenge: np.ndarray, occupancy: np.ndarray, dx: float, origin
         _, pos = plan.trajectory.sample(0.02)
         ax.plot(pos[:, 0], pos[:, 1], color="w", lw=2.5, ls="-")
         ax.plot(pos[:, 0], pos[:, 1], color=colour, lw=1.5, ls="--", label=f"{source}: target")
-        ax.plot([], [], color=colour, lw=6, alpha=0.35, label=f"{source}: flown, {len(logs)} trials (band: their extent)")
+        ax.plot([], [], color=colour, lw=6, alpha=0.35, label=f"{source}: flown, {plural(len(logs), 'trial')} (band: their extent)")
         for log in logs:
             ax.plot(log.position[:, 0], log.position[:, 1], color=colour, lw=0.8, alpha=0.9)
             for ev in log.events_of("contact"):

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from windplan.errors import plain
 from windplan.flight.errors import FlightError
 from windplan.geometry.scene import Box
 from windplan.planning import Plan
@@ -54,5 +55,5 @@ class Geofence:
         if excess.max() > 0:
             i = int(np.argmax(excess))
             raise FlightError(
-                f"the trajectory leaves the geofence lo={self.box.lo} hi={self.box.hi} by {excess[i]:.3f} m "
-                f"at t={t[i]:.2f} s, position {tuple(np.round(pos[i], 3))}; refusing to fly")
+                f"the trajectory leaves the geofence {self.box} by {excess[i]:.3f} m "
+                f"at t={t[i]:.2f} s, position {plain(np.round(pos[i], 3))}; refusing to fly")

@@ -4,8 +4,10 @@ from __future__ import annotations
 
 import math
 
+from windplan.errors import WindplanError
 
-class GeometryError(ValueError):
+
+class GeometryError(WindplanError, ValueError):
     """Bad geometry input: a missing or corrupt file, an impossible grid, a tile off the map."""
 
 

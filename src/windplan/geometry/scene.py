@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 
 from windplan.conventions import cell_index
+from windplan.errors import plain
 from windplan.geometry.errors import GeometryError, GeometryWarning, check_positive
 
 
@@ -64,6 +65,10 @@ class Box:
 
     def as_dict(self) -> dict[str, list[float]]:
         return {"lo": list(self.lo), "hi": list(self.hi)}
+
+    def __str__(self) -> str:
+        """``lo=(0.5, 0.5, 0.3) hi=(3.5, 2.5, 2.6)``: the bounds [m] as messages show them."""
+        return f"lo={plain(self.lo)} hi={plain(self.hi)}"
 
 
 @dataclass(frozen=True, eq=False)
@@ -145,7 +150,7 @@ class Scene:
         if p.shape != (3,) or not np.all(np.isfinite(p)):
             raise GeometryError(f"a point needs three finite coordinates [m], got {point!r}")
         if not self.bounds.contains(p):
-            raise GeometryError(f"point {tuple(p)} lies outside the domain {self.bounds.as_dict()}")
+            raise GeometryError(f"point {plain(p)} lies outside the domain {self.bounds}")
         idx = cell_index(p, self.origin, self.dx, self.shape)
         return int(idx[0]), int(idx[1]), int(idx[2])
 

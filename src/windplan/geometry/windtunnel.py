@@ -115,7 +115,7 @@ def _check_inside(solid: Box, domain: Box, what: str) -> None:
     lo_ok = all(s >= d - 1e-9 for s, d in zip(solid.lo[:2], domain.lo[:2]))
     hi_ok = all(s <= d + 1e-9 for s, d in zip(solid.hi[:2], domain.hi[:2]))
     if not (lo_ok and hi_ok):
-        raise GeometryError(f"{what} {solid.as_dict()} does not fit in the domain {domain.as_dict()}")
+        raise GeometryError(f"{what} {solid} does not fit in the domain {domain}")
 
 
 def scenario1_solids(offset: tuple[float, float] = (0.0, 0.0), height_scale: float = 1.0) -> list[Box]:

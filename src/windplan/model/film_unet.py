@@ -15,6 +15,7 @@ from typing import Any
 import torch
 from torch import nn
 
+from windplan.errors import WindplanError
 from windplan.model.blocks import Down, ResBlock, SpeedEmbedding, Up, group_count
 
 #: Named sizes. ``paper`` matches the paper's 9.9e7 parameters; ``cpu_small`` trains on 2 CPU cores.
@@ -24,7 +25,7 @@ PRESETS: dict[str, dict[str, int]] = {
 }
 
 
-class GridError(ValueError):
+class GridError(WindplanError, ValueError):
     """A grid the network cannot take (not a multiple of its downsampling factor)."""
 
 

@@ -17,6 +17,7 @@ import logging
 import math
 import os
 import pickle
+import re
 import zipfile
 from collections.abc import Sequence
 from pathlib import Path
@@ -29,6 +30,7 @@ from windplan.conventions import FIELD_CHANNELS
 from windplan.data.errors import DataError
 from windplan.data.stats import NormStats, speed_scale_factors
 from windplan.data.transforms import fit_grid, padded_shape, unfit_grid
+from windplan.errors import WindplanError
 from windplan.files import atomic_path
 from windplan.geometry.rotation import fields_to_world, to_model_frame
 from windplan.geometry.scene import Scene
@@ -38,7 +40,7 @@ from windplan.model.schema import CHECKPOINT_FORMAT, CHECKPOINT_KEY, normalise_i
 log = logging.getLogger(__name__)
 
 
-class SurrogateError(ValueError):
+class SurrogateError(WindplanError, ValueError):
     """A checkpoint that cannot serve: unreadable, truncated, not a surrogate, or made for
     other channels or another grid spacing than asked for."""
 
@@ -167,6 +169,41 @@ class Surrogate:
         return world
 
 
+def _first_sentence(exc: BaseException) -> str:
+    """The first sentence of an exception's message, without terminal colour codes."""
+    text = re.sub(r"\x1b\[[0-9;]*m", "", str(exc)).strip()
+    return re.split(r"(?<=[.!?])\s|\n", text, maxsplit=1)[0] or "no message"
+
+
+def read_checkpoint(path: str | os.PathLike[str]) -> Any:
+    """The content of a PyTorch checkpoint, read with ``weights_only=True`` (tensors and plain data only).
+
+    Raises
+    ------
+    SurrogateError
+        A missing, empty, truncated or corrupt file, or one holding other Python objects
+        (never loaded: unpickling them could run code). One line, naming the file.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise SurrogateError(f"checkpoint {path} does not exist")
+    if path.stat().st_size == 0:
+        raise SurrogateError(f"checkpoint {path} is empty (0 bytes): an interrupted copy or save? "
+                             f"copy it again or re-train")
+    try:
+        return torch.load(path, map_location="cpu", weights_only=True)
+    except pickle.UnpicklingError as exc:
+        # torch's own message suggests loading without weights_only, which can run arbitrary code: never pass it on.
+        if "global" in str(exc):  # the file names a class or function that unpickling would import and call
+            raise SurrogateError(f"checkpoint {path} holds Python objects besides tensors and plain data, which "
+                                 f"windplan never loads (they could run code)") from None
+        raise SurrogateError(f"cannot read checkpoint {path}: not a PyTorch file of tensors and plain data "
+                             f"(truncated or corrupt?)") from None
+    except (RuntimeError, EOFError, OSError, KeyError, zipfile.BadZipFile, ValueError) as exc:
+        raise SurrogateError(f"cannot read checkpoint {path}: not a complete PyTorch file (truncated or "
+                             f"corrupt?) ({type(exc).__name__}: {_first_sentence(exc)})") from None
+
+
 def load_surrogate(
     path: str | os.PathLike[str],
     channels: Sequence[str] | None = None,
@@ -193,13 +230,7 @@ def load_surrogate(
         made for other channels or another spacing than asked for.
     """
     path = Path(path)
-    if not path.is_file():
-        raise SurrogateError(f"surrogate checkpoint {path} does not exist")
-    try:
-        ckpt = torch.load(path, map_location="cpu", weights_only=True)
-    except (RuntimeError, EOFError, OSError, pickle.UnpicklingError, zipfile.BadZipFile, ValueError) as exc:
-        raise SurrogateError(f"cannot read surrogate checkpoint {path} (truncated or corrupt?): "
-                             f"{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}") from exc
+    ckpt = read_checkpoint(path)
     if not isinstance(ckpt, dict) or CHECKPOINT_KEY not in ckpt or "state_dict" not in ckpt:
         raise SurrogateError(f"{path} is not a windplan surrogate checkpoint (no {CHECKPOINT_KEY!r} entry)")
     desc = ckpt[CHECKPOINT_KEY]

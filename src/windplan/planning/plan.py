@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 from scipy.interpolate import BSpline
 
+from windplan.errors import plain
 from windplan.files import atomic_path
 from windplan.geometry.scene import Box
 from windplan.planning.crazyflie import Poly4DPiece, fit_poly4d
@@ -243,7 +244,8 @@ def plan_flight(
     p1 = np.asarray(goal, dtype=float)
     for name, p in (("start", p0), ("goal", p1)):
         if p.shape == (3,) and np.all(np.isfinite(p)) and not checker.safe(p[None])[0]:
-            raise PlanningError(f"{name} {tuple(p)} is inside a building or within {clearance_m} m of one or the floor")
+            raise PlanningError(f"{name} {plain(p)} is inside a building or within {plain(clearance_m)} m of one or "
+                                f"the floor")
     res: PathResult = find_path(search_cost, p0, p1, dx=dx, origin=origin, corridor=corridor)
     dense = np.vstack([p0, res.points[1:-1], p1]) if len(res.points) > 1 else np.vstack([p0, p1])
     waypoints = shortcut(dense, checker, cost, rel_tol=shortcut_tol)

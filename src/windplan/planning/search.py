@@ -109,6 +109,7 @@ from typing import Literal
 import numpy as np
 
 from windplan.conventions import cell_index
+from windplan.errors import plain
 from windplan.geometry.scene import Box
 from windplan.planning import _kernels
 from windplan.planning.errors import PlanningError
@@ -188,9 +189,9 @@ def check_endpoint(
     shape = np.shape(impassable)
     domain = Box(tuple(org), tuple(org + np.asarray(shape) * dx))
     if not domain.contains(p):
-        raise PlanningError(f"{name} {tuple(p)} lies outside the domain {domain.as_dict()}")
+        raise PlanningError(f"{name} {plain(p)} lies outside the domain {domain}")
     if corridor is not None and not corridor.contains(p):
-        raise PlanningError(f"{name} {tuple(p)} lies outside the corridor {corridor.as_dict()}")
+        raise PlanningError(f"{name} {plain(p)} lies outside the corridor {corridor}")
     idx = cell_index(p, org, dx, shape)
     if impassable[tuple(idx)]:
         raise PlanningError(f"{name} cell {tuple(int(v) for v in idx)} is impassable: it lies inside a building")
@@ -211,12 +212,12 @@ def check_cost(cost: np.ndarray, name: str = "cost") -> np.ndarray:
     c = np.asarray(c, dtype=np.float64)
     nan = np.isnan(c)
     if nan.any():
-        raise PlanningError(f"{name} contains {int(nan.sum())} NaN cells (first at {tuple(np.argwhere(nan)[0])})")
+        raise PlanningError(f"{name} contains {int(nan.sum())} NaN cells (first at {plain(np.argwhere(nan)[0])})")
     bad = c <= 0
     if bad.any():
         raise PlanningError(
             f"{name} must be > 0 everywhere (+inf marks impassable cells); {int(bad.sum())} cells are <= 0, "
-            f"minimum {c.min()!r}"
+            f"minimum {plain(c.min())}"
         )
     return c
 

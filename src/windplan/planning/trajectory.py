@@ -28,6 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.interpolate import BSpline, make_interp_spline
 
+from windplan.errors import plain
 from windplan.planning.errors import PlanningError
 from windplan.planning.safety import ClearanceChecker
 
@@ -229,6 +230,6 @@ def fit_trajectory(
     where = traj.position(t[bad][0])
     raise PlanningError(
         f"the trajectory still leaves the safe space after {max_rounds} refinement rounds "
-        f"(first at t = {t[bad][0]:.2f} s, position {tuple(np.round(where, 3))}); "
+        f"(first at t = {t[bad][0]:.2f} s, position {plain(np.round(where, 3))}); "
         "is the waypoint polyline itself clear of buildings by the clearance radius?"
     )

@@ -28,8 +28,10 @@ from omegaconf import DictConfig
 
 from windplan.data.dataset import read_model_frame
 from windplan.data.transforms import fit_grid, unfit_grid
+from windplan.errors import plain
 from windplan.model.inference import Surrogate, load_surrogate
 from windplan.model.metrics import normalised_l2
+from windplan.tasks.cli import TaskError
 
 log = logging.getLogger(__name__)
 
@@ -130,7 +132,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     import hydra
 
     if not cfg.get("ckpt_path"):
-        raise ValueError("mode=eval needs ckpt_path=/path/to/checkpoint.ckpt")
+        raise TaskError("mode=eval needs ckpt_path=/path/to/checkpoint.ckpt")
     out = Path(cfg.paths.output_dir)
     out.mkdir(parents=True, exist_ok=True)
     surrogate = load_surrogate(cfg.ckpt_path)
@@ -138,8 +140,8 @@ def run(cfg: DictConfig) -> dict[str, Any]:
                                          augment=False)
     datamodule.prepare_split()
     if not np.isclose(datamodule.dx, surrogate.dx):
-        raise ValueError(f"{cfg.ckpt_path} was trained at {surrogate.dx} m but {cfg.data.data_dir} has "
-                         f"{datamodule.dx} m cells")
+        raise TaskError(f"{cfg.ckpt_path} was trained at {plain(surrogate.dx)} m but {cfg.data.data_dir} has "
+                        f"{plain(datamodule.dx)} m cells")
     summary = evaluate(surrogate, datamodule, split=cfg.eval.split, figure_sample=cfg.eval.sample,
                        baseline_samples=cfg.eval.baseline_samples, out_dir=out)
     log.info("held-out %s: %s", cfg.eval.split,

@@ -26,15 +26,17 @@ import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
 from windplan.challenge import ChallengeWeights, flight_challenge
+from windplan.errors import plural
 from windplan.flight import FlightBackend, FlightError, FlightLog, Geofence
 from windplan.flight.score import score_flight, summarise
 from windplan.planning import Plan, PlanningError, load_plan
+from windplan.tasks.cli import TaskError, config_number
 from windplan.tasks.scenario import read_flow
 
 log = logging.getLogger(__name__)
 
 
-class FlyTaskError(ValueError):
+class FlyTaskError(TaskError):
     """A flight request that cannot be served (names what is wrong and how to fix it)."""
 
 
@@ -91,8 +93,9 @@ def read_wind(cfg_path: Any, plan: Plan, data_dir: str | os.PathLike[str]) -> Wi
                                                              Path(data_dir) / "flows" / f"{scenario}.h5"]
     path = next((Path(str(c)) for c in candidates if c is not None and Path(str(c)).exists()), None)
     if path is None:
+        option = plan.source.get("scenario_option") or scenario
         raise FlyTaskError(f"no CFD wind for scene {scenario!r} (looked at {[str(c) for c in candidates if c]}); "
-                           f"compute one with `python simulate.py scenario={scenario}` and pass cfd_flow=<run dir>/flow.h5")
+                           f"compute one with `python simulate.py scenario={option}` and pass cfd_flow=<run dir>/flow.h5")
     speed, direction = plan.source.get("speed"), plan.source.get("wind_from_deg")
     try:
         sample = read_flow(path, against="the plans", grid=plan.shape, dx=plan.dx, origin=plan.origin.tolist(),
@@ -190,7 +193,7 @@ def dry_run(backend: FlightBackend, plans: dict[str, Plan], out: Path) -> dict[s
     for label, plan in plans.items():
         flight = backend.fly(plan, trial=0, seed=0)
         report[label] = flight.meta
-        print(f"{label}: dry run passed; {len(flight.meta.get('commands', []))} commands would be sent")
+        print(f"{label}: dry run passed; {plural(len(flight.meta.get('commands', [])), 'command')} would be sent")
     (out / "dry_run.json").write_text(json.dumps(report, indent=2, default=str))
     return {"dry_run": report}
 
@@ -208,11 +211,17 @@ def format_metrics(summary: dict[str, dict[str, Any]]) -> str:
     return "\n".join(lines)
 
 
+def _count(value: Any, key: str) -> int:
+    """A config value that must be a whole number >= 1."""
+    number = config_number(value, key, minimum=1, error=FlyTaskError)
+    if number != int(number):
+        raise FlyTaskError(f"{key} must be a whole number >= 1, got {key}={value}")
+    return int(number)
+
+
 def run(cfg: DictConfig) -> dict[str, Any]:
     """Check, fly, score and write logs, ``metrics.json``, ``metrics.txt`` and the figures into the run directory."""
-    trials, workers = int(cfg.trials), int(cfg.workers)
-    if trials < 1 or workers < 1:
-        raise FlyTaskError(f"trials and workers must be >= 1, got trials={cfg.trials}, workers={cfg.workers}")
+    trials, workers = _count(cfg.trials, "trials"), _count(cfg.workers, "workers")
     files = plan_files(cfg.plan)
     plans = load_plans(files)
     first = next(iter(plans.values()))
@@ -255,6 +264,6 @@ def run(cfg: DictConfig) -> dict[str, Any]:
 
     plot_flights(challenge, wind.occupancy, wind.dx, wind.origin,
                  {label: (plans[label], scored[label]) for label in scored}, out,
-                 title=f"{first.source.get('scenario', '')} ({backend.name}, {trials} trials): ")
+                 title=f"{first.source.get('scenario', '')} ({backend.name}, {plural(trials, 'trial')}): ")
     log.info("flights written to %s", out)
     return metrics

@@ -36,14 +36,15 @@ from windplan.planning import (
     plan_flight,
     polyline_cost,
 )
-from windplan.tasks.scenario import build_scene, corridor_of, read_flow
+from windplan.tasks.cli import TaskError, config_number
+from windplan.tasks.scenario import build_scene, corridor_of, read_flow, scenario_option
 
 log = logging.getLogger(__name__)
 
 SOURCES = ("surrogate", "cfd", "naive")
 
 
-class PlanTaskError(ValueError):
+class PlanTaskError(TaskError):
     """A plan request that cannot be served (names what is wrong and how to fix it)."""
 
 
@@ -74,8 +75,9 @@ def cfd_flow(cfg: DictConfig, scene: Scene, speed: float, wind_from_deg: float) 
     path = Path(cfg.cfd_flow)
     if not path.exists():
         raise PlanTaskError(
-            f"no CFD flow for {scene.name} at {path}; compute it with `python simulate.py scenario={cfg.scenario.name} "
-            f"speed={speed:g} wind_from_deg={wind_from_deg:g}` and pass cfd_flow=<run dir>/flow.h5")
+            f"no CFD flow for {scene.name} at {path}; compute it with `python simulate.py "
+            f"scenario={scenario_option(cfg)} speed={speed:g} wind_from_deg={wind_from_deg:g}` and pass "
+            f"cfd_flow=<run dir>/flow.h5")
     try:
         return read_flow(path, against=f"scene {scene.name}", grid=scene.shape, dx=scene.dx, speed=speed,
                          wind_from_deg=wind_from_deg, occupancy=scene.occupancy).fields
@@ -116,11 +118,12 @@ def _endpoint(value: Any, name: str, scene: Scene, corridor: Box | None) -> tupl
 
 def compute(cfg: DictConfig) -> tuple[Scene, Box | None, list[Case], list[dict[str, Any]], Any]:
     """Plan every selected source and judge it on the CFD field; writes nothing."""
-    spec = OmegaConf.to_container(cfg.scenario, resolve=True)
+    speed = config_number(cfg.speed, "speed", minimum=0.0, unit="m/s", error=PlanTaskError)
+    wind_from = config_number(cfg.wind_from_deg, "wind_from_deg", unit="deg", error=PlanTaskError)
+    spec = OmegaConf.to_container(cfg.scenario, resolve=True, throw_on_missing=True)
     scene = build_scene(spec)
     corridor = corridor_of(spec)
     start, goal = _endpoint(cfg.start, "start", scene, corridor), _endpoint(cfg.goal, "goal", scene, corridor)
-    speed, wind_from = float(cfg.speed), float(cfg.wind_from_deg)
     weight_spec = {k: v for k, v in OmegaConf.to_container(cfg.challenge, resolve=True).items() if k != "no_fly_quantile"}
     try:
         informed = ChallengeWeights(**weight_spec)
@@ -131,10 +134,10 @@ def compute(cfg: DictConfig) -> tuple[Scene, Box | None, list[Case], list[dict[s
     if "cfd" in sources or cfg.judge_on_cfd:
         try:
             cfd = cfd_flow(cfg, scene, speed, wind_from)
-        except PlanTaskError:
+        except PlanTaskError as exc:
             if "cfd" in sources:
                 raise
-            log.warning("no usable CFD flow at %s: plans are not judged on the CFD field", cfg.cfd_flow)
+            log.warning("plans are not judged on the CFD field: %s", exc)
     cases: list[Case] = []
     for source in sources:
         flow = {"cfd": cfd, "naive": None}.get(source) if source != "surrogate" else surrogate_flow(cfg, scene, speed, wind_from)
@@ -145,7 +148,7 @@ def compute(cfg: DictConfig) -> tuple[Scene, Box | None, list[Case], list[dict[s
             raise PlanTaskError(f"the {source} field cannot make a challenge field: {exc}") from exc
     planner = OmegaConf.to_container(cfg.planner, resolve=True)
     # fly.py scores every plan on the CFD field with the informed weights and reads the wind from cfd_flow.
-    provenance = {"scenario": scene.name, "speed": speed, "wind_from_deg": wind_from,
+    provenance = {"scenario": scene.name, "scenario_option": scenario_option(cfg), "speed": speed, "wind_from_deg": wind_from,
                   "informed_weights": informed.as_dict(), "cfd_flow": str(Path(cfg.cfd_flow).resolve())}
     for case in cases:
         try:
@@ -196,7 +199,7 @@ def comparison(cases: list[Case], scene: Scene, cfd: np.ndarray | None, informed
         optimum = find_path(searched, start, goal, dx=scene.dx, origin=scene.origin, corridor=corridor).cost
         for row in rows:
             row["cfd_optimal_cost"] = optimum
-            row["regret"] = max(0.0, row["cost_on_cfd"] / optimum - 1.0)
+            row["regret"] = row["cost_on_cfd"] / optimum - 1.0
     return rows
 
 

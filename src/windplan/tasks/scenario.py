@@ -23,6 +23,17 @@ def corridor_of(spec: Mapping[str, Any]) -> Box | None:
     return None if box is None else Box(tuple(box["lo"]), tuple(box["hi"]))
 
 
+def scenario_option(cfg: Any) -> str:
+    """What to write after ``scenario=`` to get the scenario of ``cfg`` back: Hydra's choice of the config
+    group when running under Hydra (``helsinki``), else the scenario's name."""
+    try:
+        from hydra.core.hydra_config import HydraConfig
+
+        return str(HydraConfig.get().runtime.choices["scenario"])
+    except (ValueError, KeyError):  # not under @hydra.main (e.g. a composed config), or no scenario group
+        return str(cfg.scenario.name)
+
+
 def osm_load_options(spec: Mapping[str, Any]) -> dict[str, Any]:
     """The :func:`~windplan.geometry.osm.load_buildings` options of an OSM scenario or campaign spec."""
     return {"storey_height": spec.get("storey_height", 3.0), "default_height": spec.get("default_height", 9.0),

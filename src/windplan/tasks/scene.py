@@ -25,7 +25,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     ``scene.npz`` (occupancy and signed distance [m], world frame or the model frame of
     ``wind_from_deg``) and ``summary.json``. Returns the summary.
     """
-    spec = OmegaConf.to_container(cfg.scenario, resolve=True)
+    spec = OmegaConf.to_container(cfg.scenario, resolve=True, throw_on_missing=True)
     out = Path(cfg.paths.output_dir)
     out.mkdir(parents=True, exist_ok=True)
     if cfg.list_tiles:

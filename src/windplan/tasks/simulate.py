@@ -56,7 +56,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     solver = solver_from(cfg)
     if cfg.get("campaign") is not None:
         return _campaign(cfg, solver)
-    spec = OmegaConf.to_container(cfg.scenario, resolve=True)
+    spec = OmegaConf.to_container(cfg.scenario, resolve=True, throw_on_missing=True)
     scene = build_scene(spec)
     inflow = Inflow(speed=cfg.speed, wind_from_deg=cfg.wind_from_deg, **spec.get("inflow", {}))
     schedule = make_schedule(cfg.schedule, scene, inflow)

@@ -15,6 +15,8 @@ from typing import Any
 import hydra
 from omegaconf import DictConfig, OmegaConf
 
+from windplan.tasks.cli import TaskError
+
 log = logging.getLogger(__name__)
 
 
@@ -62,7 +64,11 @@ def run(cfg: DictConfig) -> dict[str, Any]:
 
         return run_eval(cfg)
     if cfg.mode != "train":
-        raise ValueError(f"mode must be 'train' or 'eval', got {cfg.mode!r}")
+        raise TaskError(f"mode must be train or eval, got mode={cfg.mode}")
+    if cfg.get("ckpt_path"):  # resuming: refuse an unreadable checkpoint before anything is set up
+        from windplan.model.inference import read_checkpoint
+
+        read_checkpoint(cfg.ckpt_path)
     out = Path(cfg.paths.output_dir)
     out.mkdir(parents=True, exist_ok=True)
     L.seed_everything(cfg.seed, workers=True)

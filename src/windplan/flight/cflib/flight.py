@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from windplan.errors import plain, plural
 from windplan.flight.backend import log_clock, resample, resample_attitude
 from windplan.flight.cflib.clock import Row, clock_offset, sample_series
 from windplan.flight.cflib.link import Link
@@ -132,8 +133,8 @@ class Flight:
             w = self._world(p)
             out = float(fence.excess(w[None])[0])
             if out > 0:
-                raise FailSafe("geofence", f"{what} {tuple(np.round(w, 3).tolist())} is {out:.3f} m outside the geofence "
-                                            f"lo={fence.box.lo} hi={fence.box.hi}")
+                raise FailSafe("geofence", f"{what} {plain(np.round(w, 3))} is {out:.3f} m outside the geofence "
+                                            f"{fence.box}")
         v = self.vbat
         if v is not None and v < self.o.low_battery_v:
             self._low_since = now if self._low_since is None else self._low_since
@@ -168,10 +169,11 @@ class Flight:
             mem = link.trajectory_memory()
             if pre.nbytes > mem.size:
                 fits = int(mem.size) // PIECE_BYTES
-                raise FlightError(f"the plan's {len(pre.pieces_mocap)} Poly4D pieces take {pre.nbytes} bytes, "
-                                  f"{pre.nbytes - int(mem.size)} bytes ({len(pre.pieces_mocap) - fits} pieces) more "
-                                  f"than the {mem.size}-byte trajectory memory this Crazyflie reports ({fits} "
-                                  f"pieces); nothing was uploaded; re-plan with a looser poly4d_error_m")
+                raise FlightError(f"the plan's {plural(len(pre.pieces_mocap), 'Poly4D piece')} take {pre.nbytes} "
+                                  f"bytes, {pre.nbytes - int(mem.size)} bytes "
+                                  f"({plural(len(pre.pieces_mocap) - fits, 'piece')}) more than the {mem.size}-byte "
+                                  f"trajectory memory this Crazyflie reports ({plural(fits, 'piece')}); nothing was "
+                                  f"uploaded; re-plan with a looser poly4d_error_m")
             self.meta["firmware"] = {"protocol_version": link.cf.platform.get_protocol_version(),
                                      "trajectory_memory_bytes": int(mem.size)}
             for name, value, optional in parameters(o):

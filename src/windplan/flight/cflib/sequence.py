@@ -12,6 +12,7 @@ from typing import Any
 
 import numpy as np
 
+from windplan.errors import plain, plural
 from windplan.flight.cflib.mocap import EXTPOSE_MAX_HZ
 from windplan.flight.cflib.options import CONTROLLERS, ESTIMATORS, CflibOptions
 from windplan.flight.errors import FlightError
@@ -75,8 +76,8 @@ def preflight(plan: Plan, options: CflibOptions) -> Preflight:
     nbytes = len(pieces) * PIECE_BYTES
     if nbytes > TRAJECTORY_MEMORY_BYTES:
         raise FlightError(f"the plan's {len(pieces)} Poly4D pieces take {nbytes} bytes, "
-                          f"{nbytes - TRAJECTORY_MEMORY_BYTES} bytes ({len(pieces) - MAX_PIECES} pieces) more "
-                          f"than the Crazyflie's {TRAJECTORY_MEMORY_BYTES}-byte trajectory memory "
+                          f"{nbytes - TRAJECTORY_MEMORY_BYTES} bytes ({plural(len(pieces) - MAX_PIECES, 'piece')}) "
+                          f"more than the Crazyflie's {TRAJECTORY_MEMORY_BYTES}-byte trajectory memory "
                           f"({MAX_PIECES} pieces); re-plan with a looser poly4d_error_m")
     fence = Geofence.for_plan(plan, options.geofence_margin_m)
     fence.check_plan(plan)
@@ -86,7 +87,7 @@ def preflight(plan: Plan, options: CflibOptions) -> Preflight:
     if excess.max() > 0:
         i = int(np.argmax(excess))
         raise FlightError(f"the plan's Poly4D pieces (what the Crazyflie flies) leave the geofence "
-                          f"lo={fence.box.lo} hi={fence.box.hi} by {excess[i]:.3f} m at t={t[i]:.2f} s; "
+                          f"{fence.box} by {excess[i]:.3f} m at t={t[i]:.2f} s; "
                           f"refusing to fly")
     lo = np.array(fence.box.lo, dtype=float)
     lo[2] = min(lo[2], float(plan.origin[2]) - GROUND_CLEARANCE_M)
@@ -112,8 +113,8 @@ def ground_problem(options: CflibOptions, pre: Preflight, seq: dict[str, Any]) -
     offset = np.asarray(options.frame_offset)
     spot = seq["ground"] + offset
     if pre.ground_fence.excess(spot[None])[0] > 0:
-        return (f"the Crazyflie sits at {tuple(np.round(spot, 3).tolist())} (world), outside the geofence "
-                f"lo={pre.ground_fence.box.lo} hi={pre.ground_fence.box.hi}; move it under the corridor")
+        return (f"the Crazyflie sits at {plain(np.round(spot, 3))} (world), outside the geofence "
+                f"{pre.ground_fence.box}; move it under the corridor")
     top = seq["takeoff"][2] + offset[2]
     if top > pre.fence.box.hi[2]:
         return f"the take-off height {top:.2f} m (world) is above the geofence ceiling {pre.fence.box.hi[2]:.2f} m"
