@@ -11,6 +11,9 @@ difference ||a_xlb - a_lbmpy||_2 / ||a_lbmpy||_2 over fluid cells:
 
     mean velocity (u, v, w together) 0.040;  u 0.030,  v 0.28,  w 0.33;  k 0.67
 
+and for k, fields without skill against lbmpy: still air 1 (exactly), the best uniform k 0.980,
+XLB's k values shuffled over the fluid cells 1.318.
+
 v and w are small (their norms are a few % of u's), so their relative differences are large
 although their absolute ones are as small as u's. k: mean over the block's wake (12 cells
 behind it, block width, up to 2 cells above the roof) 0.0226 m^2/s^2 lbmpy, 0.0198 XLB;
@@ -33,6 +36,7 @@ pytest.importorskip("xlb")
 pytest.importorskip("lbmpy")
 
 SHAPE = (48, 24, 24)
+K_NL2_BOUND = 0.8  # measured 0.667; fields without skill: still air 1, uniform k 0.980, shuffled 1.318
 
 
 def _nl2(a: np.ndarray, b: np.ndarray, mask: np.ndarray) -> float:
@@ -80,4 +84,19 @@ def test_xlb_agrees_with_lbmpy_on_a_box_building():
     print(f"wake k lbmpy {ref.k[behind].mean():.4f} xlb {res.k[behind].mean():.4f} (ratio {ratio:.2f}); "
           f"fluid-mean k lbmpy {ref.k[fluid].mean():.4f} xlb {res.k[fluid].mean():.4f}; 1/2 U_top^2 {top_ke:.1f}")
     assert 0.67 < ratio < 1.5
-    assert k < 0.85
+    # k's field agrees better than any prediction without skill: still air (nL2 = 1 exactly), the best
+    # uniform k, and XLB's own values put into the wrong cells (shuffled); each of them fails the bound.
+    bound = K_NL2_BOUND
+    no_skill = {"still air": np.zeros_like(ref.k), "uniform k": np.full_like(ref.k, ref.k[fluid].mean()),
+                "shuffled": _shuffled(res.k, fluid)}
+    for name, field in no_skill.items():
+        print(f"k nL2 of {name}: {_nl2(field, ref.k, fluid):.3f}")
+        assert _nl2(field, ref.k, fluid) > bound, name
+    assert k < bound
+
+
+def _shuffled(field: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """``field`` with its values over ``mask`` permuted (a field with the right values in the wrong places)."""
+    out = field.copy()
+    out[mask] = np.random.default_rng(0).permutation(field[mask])
+    return out

@@ -1,6 +1,5 @@
 import numpy as np
 import pytest
-from scipy import ndimage
 
 from windplan.challenge import (
     ChallengeWeights,
@@ -33,20 +32,44 @@ def test_gradient_uses_true_spacing():
     np.testing.assert_allclose(g, 3.0)
 
 
-def test_formula_matches_by_hand(flow):
-    u, k, occ = flow
-    w = ChallengeWeights(w0=0.5, w1=1.5, w2=2.0, w3=3.0, w4=0.7, sigma_m=4.0)
-    f = flight_challenge(u, k, occ, 2.0, w)
-    fluid = ~occ
-    grad = np.sqrt(sum(d**2 for c in u for d in np.gradient(c, 2.0)))
-    gn = (grad - grad[fluid].min()) / (grad[fluid].max() - grad[fluid].min())
-    kn = (k - k[fluid].min()) / (k[fluid].max() - k[fluid].min())
-    d = ndimage.gaussian_filter(occ.astype(float), sigma=2.0)
+def test_formula_on_an_analytic_field():
+    """F from numbers derived by hand: u = a x z, k = c y, one solid cell, kernel width one cell.
+
+    ``du/dx = a z`` and ``du/dz = a x`` are exact under central and one-sided differences (the
+    field is linear along each axis), so ``G = a sqrt(x^2 + z^2)``, smallest at the first cell
+    centre and largest at the last. ``k`` is linear in ``y``. The Gaussian blur of one solid cell
+    far from the faces is the product of three sampled, normalised 1-D Gaussians (sigma = 1
+    cell, truncated at 4 sigma as scipy's filter does).
+    """
+    dx, a, c = 2.0, 0.7, 0.3
+    shape = (14, 11, 12)
+    x, y, z = ((np.arange(n) + 0.5) * dx for n in shape)
+    X, Y, Z = np.meshgrid(x, y, z, indexing="ij")
+    velocity = np.stack([a * X * Z, np.zeros(shape), np.zeros(shape)])
+    k = c * Y + 0.1
+    occ = np.zeros(shape, bool)
+    occ[6, 5, 6] = True  # 5 or more cells from every face: the kernel (radius 4) never reflects
+    w = ChallengeWeights(w0=0.5, w1=1.5, w2=2.0, w3=3.0, w4=0.7, sigma_m=2.0)
+    f = flight_challenge(velocity, k, occ, dx, w)
+
+    grad = a * np.sqrt(X**2 + Z**2)
+    g_lo, g_hi = a * np.hypot(x[0], z[0]), a * np.hypot(x[-1], z[-1])
+    gn = (grad - g_lo) / (g_hi - g_lo)
+    kn = (Y - y[0]) / (y[-1] - y[0])
+    taps = np.exp(-0.5 * np.arange(-4, 5) ** 2)
+    taps /= taps.sum()
+    weight = dict(zip(range(-4, 5), taps))
+    d = np.zeros(shape)
+    for i, j, m in np.ndindex(9, 9, 9):
+        d[6 + i - 4, 5 + j - 4, 6 + m - 4] = weight[i - 4] * weight[j - 4] * weight[m - 4]
     flow_term = 2.0 * gn + kn
     expected = 1.5 * flow_term**2 + 3.0 * d + 0.7 * d * flow_term + 0.5
-    np.testing.assert_allclose(f[fluid], expected[fluid], rtol=1e-12)
-    assert np.all(np.isinf(f[occ]))
-    assert f[fluid].min() >= 0.5
+
+    fluid = ~occ
+    np.testing.assert_allclose(f[fluid], expected[fluid], rtol=1e-12, atol=1e-12)
+    assert np.isinf(f[6, 5, 6]) and f[0, 0, 0] == pytest.approx(0.5)  # calm, far corner: only w0
+    assert d[5, 5, 6] == pytest.approx(taps[3] * taps[4] ** 2)  # next to the building: e^-1/2 of its peak
+    assert f[fluid].max() == pytest.approx(1.5 * 9 + 0.5, rel=1e-12)  # G = k = 1 in the far corner, D = 0 there
 
 
 def test_normalisation_over_fluid_only(flow):

@@ -549,7 +549,8 @@ class FollowingMocap:
     """The ``motioncapture`` interface, paced by motioncapture's ``mock``, reporting where the double is.
 
     ``drop_after`` [s after start_trajectory]: the body is no longer reported; ``shift_after``
-    and ``shift`` [m]: the reported position jumps by ``shift``. ``connect``: motioncapture's own
+    and ``shift`` [m]: the reported position jumps by ``shift``. ``last_body_at``: when the
+    body was last reported (host monotonic clock). ``connect``: motioncapture's own
     ``connect`` (pass it when that name is patched to return this class).
     """
 
@@ -563,6 +564,7 @@ class FollowingMocap:
         self._pacer = connect("mock", {"rigid_bodies": "pacer(0,0,0,1,0,0,0)", "frequency": str(rate_hz)})
         self.fw, self.body = fw, body
         self.drop_after, self.shift_after, self.shift = drop_after, shift_after, np.asarray(shift, float)
+        self.last_body_at = -math.inf  # host monotonic time the body was last reported
 
     def waitForNextFrame(self) -> None:  # motioncapture's name
         self._pacer.waitForNextFrame()
@@ -575,4 +577,5 @@ class FollowingMocap:
         pos = self.fw.true_position()
         if self.shift_after is not None and t is not None and t >= self.shift_after:
             pos = pos + self.shift
+        self.last_body_at = time.monotonic()
         return {self.body: _Body(self.body, pos, _Quat(0.0, 0.0, 0.0, 1.0))}

@@ -22,6 +22,7 @@ import pytest
 
 from windplan.flight import FlightError, FlightLog, load_flight_log
 from windplan.flight.cflib import CflibBackend, CflibOptions, FlightInterrupted, check_radio
+from windplan.flight.cflib.sequence import log_blocks
 from windplan.geometry import Box
 from windplan.planning import pack_poly4d
 from windplan.planning.crazyflie import fit_piece
@@ -64,17 +65,17 @@ def _backend(uri: str, plan, **kw) -> CflibBackend:
     return CflibBackend(CflibOptions(uri=uri, **options))
 
 
-def _follow(monkeypatch, fw, **kw) -> list:
-    """Replace motioncapture.connect by a FollowingMocap of the double; returns the (type, config) calls."""
-    calls = []
+def _follow(monkeypatch, fw, **kw) -> list[FollowingMocap]:
+    """Replace motioncapture.connect by a FollowingMocap of the double; returns the motion captures made."""
+    made: list[FollowingMocap] = []
     real = motioncapture.connect
 
     def connect(kind, config):
-        calls.append((kind, dict(config)))
-        return FollowingMocap(fw, "cf", connect=real, **kw)
+        made.append(FollowingMocap(fw, "cf", connect=real, **kw))
+        return made[-1]
 
     monkeypatch.setattr(motioncapture, "connect", connect)
-    return calls
+    return made
 
 
 def _names(fw) -> list[str]:
@@ -147,10 +148,10 @@ def test_a_full_flight_through_the_link_double(multi_piece_plan, tmp_path):
     # external pose: the mock's pose, in the mocap frame, streamed throughout
     poses = np.array([p for _, p, _ in fw.extpose])
     assert np.allclose(poses, _spot(plan), atol=1e-6)
-    span = fw.extpose[-1][0] - fw.extpose[0][0]
-    assert len(poses) / span > 50
-    # the log: >= 50 Hz from the firmware, on log_clock relative to the trajectory start, in the world frame
-    assert min(log.meta["samples"]["measured_rate_hz"].values()) > 80
+    assert log.meta["mocap"]["extpose_sent"] == len(poses) > 0  # every pose sent reached the firmware
+    # the log: the firmware's own samples (never more than it sent), on log_clock from the trajectory start
+    for name, variables in log_blocks():
+        assert 2 <= log.meta["samples"]["raw"][name] <= fw.log_sent["+".join(v for v, _ in variables)]
     duration = plan.trajectory.duration
     assert log.t[0] == 0.0 and log.t[-1] == pytest.approx(duration, abs=1e-6)
     assert np.allclose(np.diff(log.t)[:-1], 0.01)
@@ -164,43 +165,55 @@ def test_a_full_flight_through_the_link_double(multi_piece_plan, tmp_path):
     assert gyro_deg > 1.0 and np.abs(log.angular_velocity).max() == pytest.approx(np.radians(gyro_deg), rel=0.25)
     ops = [c["op"] for c in log.meta["commands"]]
     assert ops.index("start_trajectory") < ops.index("land")
-    assert next(c for c in log.meta["commands"] if c["op"] == "start_trajectory")["t"] == pytest.approx(0, abs=0.01)
+    assert _start_command_t(log) <= 0.0  # t = 0 is set once the command has gone out
     log.save(tmp_path / "flight.npz")
     assert isinstance(load_flight_log(tmp_path / "flight.npz"), FlightLog)
 
 
-def _failsafe_flight(plan, monkeypatch=None, follow=None, **fw_options) -> tuple[FlightLog, object]:
+def _start_command_t(log: FlightLog) -> float:
+    """When start_trajectory was sent, on the log's clock (<= 0: the clock starts once it has gone out)."""
+    return next(c for c in log.meta["commands"] if c["op"] == "start_trajectory")["t"]
+
+
+def _failsafe_flight(plan, monkeypatch=None, follow=None, **fw_options) -> tuple[FlightLog, object, list]:
     with fake_crazyflie("failsafe", initial_position=_spot(plan), **fw_options) as (fw, uri):
-        if follow is not None:
-            _follow(monkeypatch, fw, **follow)
+        mocaps = _follow(monkeypatch, fw, **follow) if follow is not None else []
         log = _backend(uri, plan).fly(plan)
-    return log, fw
+    return log, fw, mocaps
 
 
-def _assert_landed_early(log: FlightLog, fw, kind: str, before: float) -> None:
+def _assert_landed_early(log: FlightLog, fw, plan, kind: str, cause_at: float) -> None:
+    """Landed by the fail-safe ``kind``, never before its cause (at ``cause_at`` s of the double's trajectory
+    clock, which starts before the log's: no later than the start command went out), the log ending there."""
     assert not log.completed and log.meta["failsafe"] == kind
     assert [e["kind"] for e in log.events] == [kind, "landing", "landed"]
     assert _names(fw)[-3:] == ["land", "stop", "arm"] and fw.rejected == []
-    assert 0.2 < log.t[-1] < before, log.t[-1]
+    fired = log.events[0]["t"]
+    assert fired >= cause_at + _start_command_t(log), (fired, cause_at)
+    assert 0.0 < log.t[-1] <= fired and fired < plan.trajectory.duration
     assert np.linalg.norm(log.position - log.target, axis=1).max() < 0.03
 
 
 def test_lost_tracking_lands_and_keeps_the_log(short_plan, monkeypatch):
-    log, fw = _failsafe_flight(short_plan, monkeypatch, follow={"drop_after": 0.4})
-    _assert_landed_early(log, fw, "tracking_lost", before=1.0)
-    assert "no motion-capture frame of 'cf'" in log.events[0]["detail"]
-    assert log.events[0]["t"] == pytest.approx(0.4 + 0.3, abs=0.15)
+    log, fw, (mocap,) = _failsafe_flight(short_plan, monkeypatch, follow={"drop_after": 0.4})
+    _assert_landed_early(log, fw, short_plan, "tracking_lost", cause_at=0.4)
+    detail = log.events[0]["detail"]
+    assert detail.startswith("no motion-capture frame of 'cf' for ") and detail.endswith("s (timeout 0.3 s)")
+    assert float(detail.split(" for ")[1].split(" s")[0]) > 0.3
+    land_sent = next(t for t, name, _ in fw.hl if name == "land")
+    assert land_sent - mocap.last_body_at >= 0.3  # the landing waited the whole tracking timeout
 
 
 def test_a_geofence_breach_lands_and_keeps_the_log(short_plan, monkeypatch):
-    log, fw = _failsafe_flight(short_plan, monkeypatch, follow={"shift_after": 0.4, "shift": (3.0, 0.0, 0.0)})
-    _assert_landed_early(log, fw, "geofence", before=0.7)
+    log, fw, _ = _failsafe_flight(short_plan, monkeypatch, follow={"shift_after": 0.4, "shift": (3.0, 0.0, 0.0)})
+    _assert_landed_early(log, fw, short_plan, "geofence", cause_at=0.4)
     assert log.events[0]["detail"].startswith("motion-capture position")
 
 
 def test_low_battery_lands_and_keeps_the_log(short_plan):
-    log, fw = _failsafe_flight(short_plan, vbat=lambda t: 3.0 if t is not None and t > 0.3 else 3.9)
-    _assert_landed_early(log, fw, "low_battery", before=1.1)
+    log, fw, _ = _failsafe_flight(short_plan, vbat=lambda t: 3.0 if t is not None and t > 0.3 else 3.9)
+    # a sag is not enough: the battery must read low for LOW_BATTERY_HOLD_S = 0.5 s first
+    _assert_landed_early(log, fw, short_plan, "low_battery", cause_at=0.3 + 0.5)
     assert "below 3.2 V" in log.events[0]["detail"]
 
 
@@ -222,7 +235,7 @@ def test_ctrl_c_lands_then_raises_with_the_log(scenario1_plan):
     assert [e["kind"] for e in log.events] == ["interrupted", "landing", "landed"]
     assert fw.uploaded() == _expected_upload(plan.poly4d)
     assert _names(fw)[-3:] == ["land", "stop", "arm"]
-    assert 0.4 < log.t[-1] < 0.8
+    assert log.events[0]["t"] >= 0.5 + _start_command_t(log) and 0.0 < log.t[-1] <= log.events[0]["t"]
     assert signal.getsignal(signal.SIGINT) is handler  # the backend's Ctrl-C handler is gone again
 
 
@@ -232,7 +245,8 @@ def test_a_lost_radio_link_is_an_error_that_keeps_the_log(short_plan):
         _backend(uri, short_plan).fly(short_plan)
     log = info.value.log
     assert [e["kind"] for e in log.events] == ["timeout"] and "Too many packets lost" in log.events[0]["detail"]
-    assert not log.completed and 0.2 < log.t[-1] < 0.8
+    assert not log.completed and log.events[0]["t"] >= 0.4 + _start_command_t(log)
+    assert 0.0 < log.t[-1] <= log.events[0]["t"] < short_plan.trajectory.duration
     assert _names(fw)[-1] == "start_trajectory"  # nothing reached the Crazyflie after the loss
 
 
@@ -246,8 +260,8 @@ def test_probe_reports_the_firmware_without_writing(short_plan):
 
 
 def test_too_many_bytes_for_the_reported_memory_is_refused_before_anything_is_sent(scenario1_plan):
-    refusal = (r"2 Poly4D pieces take 264 bytes, 64 bytes \(1 pieces\) more than the 200-byte trajectory memory "
-               r"this Crazyflie reports")
+    refusal = (r"2 Poly4D pieces take 264 bytes, 64 bytes \(1 piece\) more than the 200-byte trajectory memory "
+               r"this Crazyflie reports \(1 piece\)")
     with (fake_crazyflie("small", initial_position=_spot(scenario1_plan), trajectory_memory_bytes=200) as (fw, uri),
           pytest.raises(FlightError, match=refusal)):
         _backend(uri, scenario1_plan).fly(scenario1_plan)

@@ -182,23 +182,33 @@ def test_path_cost_checks_and_polyline():
 
 @pytest.mark.parametrize("late", [0, 1])
 def test_bidirectional_with_one_half_starting_late(late, monkeypatch, make_field):
-    """The stop rule reads the other half's progress while it runs: a half that is held back
-    (as on a loaded machine) only shifts work to the other half, never changes the optimum."""
-    import time as _time
+    """The stop rule reads the other half's progress while it runs: a half held back (as on a loaded
+    machine), here until the other half has stopped, only shifts work to that half, never changes
+    the optimum. An event, not a sleep, orders the halves, so the case is the same on every machine."""
+    import threading
 
     from windplan.planning import _kernels
 
     real = _kernels.dial_sweep
+    other_done = threading.Event()
+    waited: list[bool] = []
 
-    def delayed(*args):
-        if args[4] < 0 and args[-1] == late:  # bidirectional mode, the half to hold back
-            _time.sleep(0.05)
-        return real(*args)
+    def ordered(*args):
+        if args[4] >= 0:  # a one-way search
+            return real(*args)
+        if args[-1] == late:  # the half held back starts once the other has returned
+            waited.append(other_done.wait(timeout=60))
+            return real(*args)
+        try:
+            return real(*args)
+        finally:
+            other_done.set()
 
-    monkeypatch.setattr(_kernels, "dial_sweep", delayed)
+    monkeypatch.setattr(_kernels, "dial_sweep", ordered)
     cost = make_field((18, 15, 8), 31, blocked=0.15)
     s, g = (0, 0, 0), (17, 14, 7)
     res = find_path(cost, np.add(s, 0.5), np.add(g, 0.5), dx=1.0, method="bidir")
+    assert waited == [True]  # the other half stopped on its own, without the late one
     assert res.cost == pytest.approx(oracle(cost, s, g), rel=1e-9)
     check_path(res, cost, 1.0, s, g)
 

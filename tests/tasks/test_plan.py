@@ -8,9 +8,12 @@ import h5py
 import numpy as np
 import pytest
 from hydra import compose, initialize_config_dir
+from skimage.graph import MCP_Geometric
 
-from windplan.planning import load_plan
-from windplan.tasks.plan import PlanTaskError, run
+from windplan.challenge import ChallengeWeights
+from windplan.conventions import cell_index
+from windplan.planning import ClearanceChecker, load_plan
+from windplan.tasks.plan import PlanTaskError, challenge_field, run
 
 CONF_DIR = Path(__file__).resolve().parents[2] / "conf"
 COARSE = ["scenario.dx=0.25", "planner.poly4d_error_m=0.05"]
@@ -68,7 +71,7 @@ def test_compare_judges_every_plan_on_the_cfd_field(tmp_path, coarse_flow):
     # Judged on the CFD field, the naive path cannot beat the CFD optimum; its regret says by how much.
     assert naive[0]["cfd_optimal_cost"] == pytest.approx(rows[0]["cfd_optimal_cost"], rel=1e-12)
     assert naive[0]["regret"] == pytest.approx(naive[0]["cost_on_cfd"] / rows[0]["cost_on_cfd"] - 1, abs=1e-12)
-    assert naive[0]["regret"] >= 0.0
+    assert naive[0]["regret"] >= -1e-9  # no clamp in the task: a negative regret would be a bug
     assert "CFD cost" in (tmp_path / "cfd" / "comparison.txt").read_text()
 
 
@@ -120,10 +123,11 @@ def test_flows_for_another_scene_or_wind_are_refused(tmp_path, coarse_flow):
 
 def test_plan_script_exits_non_zero_with_the_reason(tmp_path):
     proc = subprocess.run([sys.executable, str(CONF_DIR.parent / "plan.py"), "source=naive", *COARSE,
-                           "start=[1.4,1.8,0.5]", f"hydra.run.dir={tmp_path}"], capture_output=True, text=True,
+                           "start=[1.4,1.8,0.5]", f"hydra.run.dir={tmp_path / 'run'}"], capture_output=True, text=True,
                           timeout=300)
-    assert proc.returncode == 1 and "inside a building" in proc.stderr
-    assert not list(tmp_path.glob("plan_*"))
+    assert proc.returncode == 1 and proc.stderr.strip().splitlines()[-1].startswith("error: start")
+    assert "inside a building" in proc.stderr and "Traceback" not in proc.stderr
+    assert not (tmp_path / "run").exists()  # the refused run left nothing, not even Hydra's files
 
 
 def test_naive_plan_over_a_real_osm_tile(tmp_path):
@@ -137,8 +141,14 @@ def test_naive_plan_over_a_real_osm_tile(tmp_path):
                                  f"paths.output_dir={tmp_path}", f"cfd_flow={tmp_path / 'none.h5'}"]))
     plan = load_plan(tmp_path / "plan_naive.json")
     _, pos = plan.trajectory.sample(0.5)
-    assert not scene.occupancy[tuple(np.floor((pos - scene.origin) / scene.dx).astype(int).T)].any()
-    assert rows[0]["path_length_m"] >= np.linalg.norm(np.subtract(goal, start))
+    assert not scene.occupancy[tuple(cell_index(pos, scene.origin, scene.dx, scene.shape).T)].any()
+    # The grid path is the optimum of the field the planner searched (the naive challenge with the
+    # clearance cells made impassable), by scikit-image's independent Dijkstra between the end cells.
+    searched = ClearanceChecker(scene.occupancy, scene.dx, scene.origin, 2.0).inflate(
+        challenge_field(None, scene, ChallengeWeights(**plan.weights)))
+    s, g = (tuple(cell_index(p, scene.origin, scene.dx, scene.shape)) for p in (start, goal))
+    cumulative, _ = MCP_Geometric(searched).find_costs(starts=[s], ends=[g])
+    assert rows[0]["cost_own_field"] == pytest.approx(cumulative[g] * scene.dx, rel=1e-9)
     assert plan.poly4d == [] and not (tmp_path / "plan_naive.poly4d").exists()  # no Crazyflie export at city scale
 
 
@@ -150,7 +160,7 @@ def test_the_shipped_default_plans_with_the_surrogate_and_the_naive_baseline(tmp
     rows = run(_compose("plan", [f"paths.output_dir={tmp_path}"]))
     assert [r["source"] for r in rows] == ["surrogate", "naive"]
     for row in rows:  # judged on the shipped CFD wind of scenario 1
-        assert row["regret"] >= 0.0 and row["cost_on_cfd"] >= row["cfd_optimal_cost"] - 1e-9
+        assert row["regret"] >= -1e-9 and row["cost_on_cfd"] >= row["cfd_optimal_cost"] - 1e-9
     for source in ("surrogate", "naive"):
         plan = load_plan(tmp_path / f"plan_{source}.json")
         assert plan.source["source"] == source and 0 < len(plan.poly4d) <= 31
