@@ -57,7 +57,8 @@ def _loadavg() -> str:
 
 def campaign_samples(threads: int, repeats: int) -> None:
     """Wall time per campaign sample, reference (index-list boundaries) against the default path, alternating."""
-    from windplan.cfd.lbmpy_engine import LbmpySolver, _resolve_vectorize
+    from windplan.cfd.lbmpy_engine import LbmpySolver
+    from windplan.cfd.lbmpy_kernels import _resolve_vectorize
 
     paths = {"index": LbmpySolver(threads=threads, boundary_kernels="index", vectorize=_resolve_vectorize("auto")),
              "fused": LbmpySolver(threads=threads)}

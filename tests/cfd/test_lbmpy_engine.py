@@ -143,7 +143,8 @@ def test_missing_xlb_gives_the_install_hint():
 @pytest.mark.parametrize("vectorize", ["avx", "none"])
 def test_other_vector_targets_agree(solver, box_scene, vectorize):
     """Scalar and AVX2 builds (compiled on first use, ~20 s each) match the default build to fp32 round-off."""
-    from windplan.cfd.lbmpy_engine import LbmpySolver, _cpu_flags
+    from windplan.cfd.lbmpy_engine import LbmpySolver
+    from windplan.cfd.lbmpy_kernels import _cpu_flags
 
     if vectorize == "avx" and not {"avx2", "fma"} <= _cpu_flags():
         pytest.skip("CPU without AVX2/FMA")
@@ -265,7 +266,8 @@ def test_fused_boundaries_match_the_index_list_kernels(sides, outlet, buffer_cel
     in another order, so there the fluid populations agree to fp32 round-off (measured 4e-8 of
     populations up to 1.5e-2; a wrong link gave 1e-3).
     """
-    from windplan.cfd.lbmpy_engine import LbmpySolver, _resolve_vectorize
+    from windplan.cfd.lbmpy_engine import LbmpySolver
+    from windplan.cfd.lbmpy_kernels import _resolve_vectorize
 
     scene = _boundary_scene(buffer_cells)
     fluid = ~scene.occupancy
@@ -288,11 +290,11 @@ def test_fused_boundaries_match_the_index_list_kernels(sides, outlet, buffer_cel
 
 def test_auto_vectorisation_avoids_a_scalar_remainder(monkeypatch):
     """On AVX-512 CPUs ``auto`` takes AVX2 where 8 but not 16 cells divide nx (the 40-cell tunnel grids)."""
-    from windplan.cfd import lbmpy_engine
+    from windplan.cfd import lbmpy_kernels
 
-    monkeypatch.setattr(lbmpy_engine, "_cpu_flags", lambda: {"avx512f", "avx2", "fma"})
-    assert [lbmpy_engine._resolve_vectorize("auto", nx) for nx in (40, 64, 256, 44, None)] == \
+    monkeypatch.setattr(lbmpy_kernels, "_cpu_flags", lambda: {"avx512f", "avx2", "fma"})
+    assert [lbmpy_kernels._resolve_vectorize("auto", nx) for nx in (40, 64, 256, 44, None)] == \
         ["avx", "avx512", "avx512", "avx512", "avx512"]
-    assert lbmpy_engine._resolve_vectorize("avx512", 40) == "avx512"
-    monkeypatch.setattr(lbmpy_engine, "_cpu_flags", lambda: {"avx2", "fma"})
-    assert lbmpy_engine._resolve_vectorize("auto", 64) == "avx"
+    assert lbmpy_kernels._resolve_vectorize("avx512", 40) == "avx512"
+    monkeypatch.setattr(lbmpy_kernels, "_cpu_flags", lambda: {"avx2", "fma"})
+    assert lbmpy_kernels._resolve_vectorize("auto", 64) == "avx"
