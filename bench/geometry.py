@@ -42,8 +42,8 @@ def main() -> None:
     buildings, report = load_buildings(DATA / "helsinki_centre.osm.pbf")
     load_s = time.perf_counter() - t0
     centre = densest_centre(buildings, 500.0, extent=report.extent)
-    cut = lambda: cut_tile(buildings, report.crs, centre, 500.0, 4.0, (256, 256, 80), report=report)  # noqa: E731
-    cut_oblique = lambda: cut_tile(buildings, report.crs, centre, 500.0, 4.0, (256, 256, 80),  # noqa: E731
+    cut = lambda: cut_tile(buildings, report.crs, centre, 500.0, 4.0, (256, 256, 80), report=report)
+    cut_oblique = lambda: cut_tile(buildings, report.crs, centre, 500.0, 4.0, (256, 256, 80),
                                    wind_from_deg=225.0, report=report)
     raster_s, scene = timed(cut, args.repeats)
     raster_oblique_s, _ = timed(cut_oblique, args.repeats)

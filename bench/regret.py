@@ -79,7 +79,7 @@ def main() -> None:
                  for name, f in fields.items()}
         searched = {name: checker.inflate(c) for name, c in costs.items()}
         for start, goal in draw_pairs(checker, rng, per_sample):
-            kw = dict(dx=scene.dx, origin=scene.origin, corridor=CORRIDOR)
+            kw = {"dx": scene.dx, "origin": scene.origin, "corridor": CORRIDOR}
             optimum = find_path(searched["cfd"], start, goal, **kw).cost
             row = {"sample": ref.sample_id, "speed": ref.speed}
             for name in ("surrogate", "naive"):

@@ -57,8 +57,8 @@ def run_case(case: str, out: Path, trials: int, workers: int, fly_overrides: lis
 
 
 def table(results: dict) -> str:
-    lines = ["| case | plan | ours: mean displacement [cm] | paper [cm] | ours: mean angular velocity [rad/s] "
-             "| ours: accumulated challenge | contacts | completed |", "|---|---|---|---|---|---|---|---|"]
+    lines = [("| case | plan | ours: mean displacement [cm] | paper [cm] | ours: mean angular velocity [rad/s] "
+              "| ours: accumulated challenge | contacts | completed |"), "|---|---|---|---|---|---|---|---|"]
     for case, res in results.items():
         for source in ("surrogate", "cfd", "naive"):
             s = res["summary"][source]

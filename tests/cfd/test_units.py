@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from windplan.cfd import CfdError, Inflow, KAPPA, LatticeUnits, Schedule, flow_through_steps
+from windplan.cfd import KAPPA, CfdError, Inflow, LatticeUnits, Schedule, flow_through_steps
 
 
 def test_lattice_units_round_trip():
@@ -45,8 +45,8 @@ def test_bad_speed_raises(speed):
         Inflow(speed)
 
 
-@pytest.mark.parametrize("kwargs", [dict(z0=0.0), dict(z_ref=-1.0), dict(lattice_speed_top=0.7),
-                                    dict(wind_from_deg=math.nan)])
+@pytest.mark.parametrize("kwargs", [{"z0": 0.0}, {"z_ref": -1.0}, {"lattice_speed_top": 0.7},
+                                    {"wind_from_deg": math.nan}])
 def test_bad_inflow_parameters_raise(kwargs):
     with pytest.raises(CfdError):
         Inflow(5.0, **kwargs)

@@ -16,7 +16,7 @@ from windplan.geometry import Scene
 pytest.importorskip("xlb")
 pytest.importorskip("jax")
 
-from windplan.cfd.xlb_engine import SMAGORINSKY_TO_XLB, XlbSolver, _specular_top  # noqa: E402
+from windplan.cfd.xlb_engine import SMAGORINSKY_TO_XLB, XlbSolver, _specular_top
 
 
 @pytest.fixture(scope="module")
@@ -43,15 +43,15 @@ def test_still_air_is_exact_zero(xlb_solver, box_scene):
 
 
 @pytest.mark.parametrize("options, message", [
-    (dict(collision="kbc", lattice="D3Q19"), "D3Q27"),
-    (dict(collision="mrt"), "collision"),
-    (dict(outlet="zero_gradient"), "outlet"),
-    (dict(backend="warp"), "JAX"),
-    (dict(inlet_clearance=0), "inlet_clearance"),
-    (dict(buffer_cells=-1), "buffer_cells"),
-    (dict(sponge_tau=0.5), "sponge_tau"),
-    (dict(density_bounds=(1.1, 1.2)), "enclose"),
-    (dict(smagorinsky=float("nan")), "smagorinsky"),
+    ({"collision": "kbc", "lattice": "D3Q19"}, "D3Q27"),
+    ({"collision": "mrt"}, "collision"),
+    ({"outlet": "zero_gradient"}, "outlet"),
+    ({"backend": "warp"}, "JAX"),
+    ({"inlet_clearance": 0}, "inlet_clearance"),
+    ({"buffer_cells": -1}, "buffer_cells"),
+    ({"sponge_tau": 0.5}, "sponge_tau"),
+    ({"density_bounds": (1.1, 1.2)}, "enclose"),
+    ({"smagorinsky": float("nan")}, "smagorinsky"),
 ])
 def test_bad_options_raise(options, message):
     with pytest.raises(CfdError, match=message):
@@ -98,7 +98,7 @@ def test_free_slip_top_is_a_shifted_mirror():
         if c[2, l] != -1:
             assert np.array_equal(out[l], f_post[l])
             continue
-        m = [i for i in range(19) if c[0, i] == c[0, l] and c[1, i] == c[1, l] and c[2, i] == 1][0]
+        m = next(i for i in range(19) if c[0, i] == c[0, l] and c[1, i] == c[1, l] and c[2, i] == 1)
         expect = np.roll(f_pre[m, :, :, -1], (c[0, l], c[1, l]), axis=(0, 1))
         assert np.array_equal(out[l][:, :, -1][top], expect[top])
         assert out[l][2, 1, -1] == f_post[l][2, 1, -1]

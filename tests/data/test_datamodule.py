@@ -11,10 +11,9 @@ from windplan.cfd.shards import ShardError, list_shards
 from windplan.data import DataError, NormStats, compute_stats, fit_grid, mirror_y, padded_shape, split_by_geometry
 from windplan.data.datamodule import ShardDataModule
 from windplan.data.dataset import read_model_frame
-from windplan.geometry.rotation import fields_to_model
 from windplan.data.splits import geometries_of
 from windplan.geometry import Scene
-from windplan.geometry.rotation import fields_to_world, to_model_frame
+from windplan.geometry.rotation import fields_to_model, fields_to_world, to_model_frame
 
 
 def test_geometry_split_has_no_leakage_and_is_deterministic():
@@ -24,7 +23,7 @@ def test_geometry_split_has_no_leakage_and_is_deterministic():
     assert a != split_by_geometry(ids, val=0.2, test=0.1, seed=4)
     geoms = geometries_of(ids, a)
     assert not (geoms["train"] & geoms["val"]) and not (geoms["train"] & geoms["test"]) and not (geoms["val"] & geoms["test"])
-    assert sorted(sum(a.values(), [])) == list(range(100))
+    assert sorted(i for part in a.values() for i in part) == list(range(100))
     assert (len(a["val"]), len(a["test"])) == (20, 10)
 
 
@@ -208,7 +207,7 @@ def test_heldout_families_and_geometries_never_reach_training():
     split = split_by_geometry(ids, val=0.1, test=0.1, seed=0, heldout=held)
     geoms = geometries_of(ids, split)
     assert geoms["heldout"] == held and not held & (geoms["train"] | geoms["val"] | geoms["test"])
-    assert sorted(sum(split.values(), [])) == list(range(len(ids)))
+    assert sorted(i for part in split.values() for i in part) == list(range(len(ids)))
     # val and test sizes are fractions of what is not held out (50 samples -> about 5 each)
     assert abs(len(split["val"]) - 5) <= 1
     assert abs(len(split["test"]) - 5) <= 1

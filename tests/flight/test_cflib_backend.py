@@ -190,7 +190,7 @@ def _assert_landed_early(log: FlightLog, fw, plan, kind: str, cause_at: float) -
     assert _names(fw)[-3:] == ["land", "stop", "arm"] and fw.rejected == []
     fired = log.events[0]["t"]
     assert fired >= cause_at + _start_command_t(log), (fired, cause_at)
-    assert 0.0 < log.t[-1] <= fired and fired < plan.trajectory.duration
+    assert 0.0 < log.t[-1] <= fired < plan.trajectory.duration
     assert np.linalg.norm(log.position - log.target, axis=1).max() < 0.03
 
 

@@ -84,8 +84,8 @@ class OsmXml:
         lines = [
             '<?xml version="1.0" encoding="UTF-8"?>',
             '<osm version="0.6" generator="Overpass API 0.7.62 (test)">',
-            "<note>The data included in this document is from www.openstreetmap.org. "
-            "The data is made available under ODbL.</note>",
+            ("<note>The data included in this document is from www.openstreetmap.org. "
+             "The data is made available under ODbL.</note>"),
             '<meta osm_base="2024-01-01T00:00:00Z"/>',
         ]
         lines += [f'  <node id="{i}" lat="{lat:.7f}" lon="{lon:.7f}"/>' for i, lat, lon in self.nodes]
@@ -419,7 +419,7 @@ class FakeOverpass:
         outer = self
 
         class Handler(BaseHTTPRequestHandler):
-            def do_POST(self) -> None:  # noqa: N802 (http.server's name)
+            def do_POST(self) -> None:
                 length = int(self.headers.get("Content-Length", 0))
                 form = urllib.parse.parse_qs(self.rfile.read(length).decode())
                 outer.queries.append(form["data"][0])

@@ -65,7 +65,7 @@ def test_fields_round_trip_to_the_world_frame():
     # A field varying linearly in the world comes back after model-frame sampling.
     centres = np.stack(np.meshgrid(*(scene.axis_centres(a) for a in range(3)), indexing="ij"), axis=-1)
     model_points_in_world = rotate_points(centres, scene, model.rotation_deg)
-    linear = lambda p: 0.01 * (p[..., 0] - 1000.0) + 0.02 * (p[..., 1] - 2000.0)  # noqa: E731
+    linear = lambda p: 0.01 * (p[..., 0] - 1000.0) + 0.02 * (p[..., 1] - 2000.0)
     sampled = np.zeros_like(fields)
     sampled[2] = linear(model_points_in_world)
     back = fields_to_world(sampled, model)

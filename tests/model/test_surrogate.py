@@ -72,7 +72,7 @@ def test_predict_returns_world_frame_fields_with_solids_zeroed(trained_checkpoin
     model = to_model_frame(scene, 180.0)
     pm = surrogate.predict_model_frame(model.sdf(), 4.0)
     pm[:, model.occupancy] = 0.0
-    turn = lambda a: np.rot90(a, k=1, axes=(0, 1))  # noqa: E731
+    turn = lambda a: np.rot90(a, k=1, axes=(0, 1))
     np.testing.assert_allclose(out[0], turn(-pm[1]), atol=1e-5)
     np.testing.assert_allclose(out[1], turn(pm[0]), atol=1e-5)
     np.testing.assert_allclose(out[2], turn(pm[2]), atol=1e-5)

@@ -1,4 +1,5 @@
 import json
+from itertools import pairwise
 
 import numpy as np
 import pytest
@@ -51,9 +52,9 @@ def test_shortcut_never_crosses_buildings_and_bounds_cost(tower_scene, make_fiel
             assert len(wp) < len(res.points)
             np.testing.assert_array_equal(wp[0], res.points[0])
             np.testing.assert_array_equal(wp[-1], res.points[-1])
-            kw = dict(dx=dx, origin=tuple(origin))
+            kw = {"dx": dx, "origin": tuple(origin)}
             assert polyline_cost(cost, wp, **kw) <= (1 + tol) * polyline_cost(cost, res.points, **kw) + 1e-9
-            for a, b in zip(wp[:-1], wp[1:]):
+            for a, b in pairwise(wp):
                 pts = dense_samples(a, b, dx / 50)
                 idx = np.floor((pts - origin) / dx).astype(int)
                 assert not occ[tuple(idx.T)].any(), "a shortcut enters a building"
@@ -61,7 +62,7 @@ def test_shortcut_never_crosses_buildings_and_bounds_cost(tower_scene, make_fiel
 
 
 def test_trajectory_limits_clearance_and_ends(tower_plan):
-    plan, cost, occ, dx, origin = tower_plan
+    plan, _cost, occ, dx, origin = tower_plan
     traj = plan.trajectory
     t = np.linspace(0, traj.duration, 20000)
     assert np.linalg.norm(traj.velocity(t), axis=1).max() <= 0.8 * (1 + 1e-6)
@@ -133,7 +134,7 @@ def test_poly4d_memory_limits(tower_plan):
 
 
 def test_plan_costs_and_json_round_trip(tower_plan, tmp_path):
-    plan, cost, occ, dx, origin = tower_plan
+    plan, cost, _occ, dx, origin = tower_plan
     assert plan.costs["grid_path"] == pytest.approx(plan.costs["grid_path_on_cost"], rel=1e-12)
     assert plan.costs["waypoints"] <= (1 + 0.05) * polyline_cost(cost, np.vstack([plan.start, (plan.cells[1:-1] + 0.5) * dx + origin, plan.goal]), dx=dx, origin=tuple(origin)) + 1e-9
     path = tmp_path / "plan.json"

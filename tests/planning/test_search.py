@@ -139,7 +139,7 @@ def test_unreachable_pockets(method):
 def test_errors():
     cost = np.ones((6, 6, 4))
     cost[3, :, :] = np.inf
-    kw = dict(dx=1.0)
+    kw = {"dx": 1.0}
     with pytest.raises(PlanningError, match="start .* outside the domain"):
         find_path(cost, (-0.5, 1, 1), (1, 1, 1), **kw)
     with pytest.raises(PlanningError, match="goal .* outside the domain"):

@@ -124,7 +124,7 @@ def test_flows_for_another_scene_or_wind_are_refused(tmp_path, coarse_flow):
 def test_plan_script_exits_non_zero_with_the_reason(tmp_path):
     proc = subprocess.run([sys.executable, str(CONF_DIR.parent / "plan.py"), "source=naive", *COARSE,
                            "start=[1.4,1.8,0.5]", f"hydra.run.dir={tmp_path / 'run'}"], capture_output=True, text=True,
-                          timeout=300)
+                          timeout=300, check=False)
     assert proc.returncode == 1 and proc.stderr.strip().splitlines()[-1].startswith("error: start")
     assert "inside a building" in proc.stderr and "Traceback" not in proc.stderr
     assert not (tmp_path / "run").exists()  # the refused run left nothing, not even Hydra's files

@@ -75,7 +75,7 @@ def test_campaign_scales_out_with_the_submitit_local_launcher(tmp_path):
            "campaign.parts=2", "campaign.part=0,1", f"campaign.out_dir={out}", "schedule.preset=test",
            "cfd.engine.options.threads=1", "progress=false", f"hydra.sweep.dir={tmp_path / 'multirun'}",
            "hydra.launcher.timeout_min=10"]
-    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=600, cwd=tmp_path)
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=600, cwd=tmp_path, check=False)
     assert proc.returncode == 0, proc.stderr[-3000:]
     samples = [s.sample_id for shard in list_shards(out) for s in iter_samples(shard)]
     assert sorted(samples) == ["scenario1-v0-000", "scenario1-v0-001", "scenario1-v1-000", "scenario1-v1-001",

@@ -48,7 +48,8 @@ def test_a_few_real_training_steps_then_eval(shard_dir, tmp_path):
     best = Path(result["best_model_path"])
     assert best == train_dir / "checkpoints" / "best.ckpt" and (train_dir / "checkpoints" / "last.ckpt").is_file()
     assert json.loads((train_dir / "metrics.json").read_text())["val/nl2"] == result["val/nl2"]
-    rows = list(csv.DictReader(open(next(train_dir.glob("csv/version_*/metrics.csv")))))
+    with open(next(train_dir.glob("csv/version_*/metrics.csv"))) as fh:
+        rows = list(csv.DictReader(fh))
     assert any(r.get("val/nl2") for r in rows) and any(r.get("train/loss") for r in rows)
     assert load_surrogate(best, dx=4.0).net.config["width"] == 4
 
@@ -74,7 +75,7 @@ def test_wandb_offline_writes_a_local_run_with_images(shard_dir, tmp_path, monke
 def _train_py(args, tmp_path, timeout=240):
     env = dict(os.environ, WANDB_MODE="offline", HYDRA_FULL_ERROR="1", PYTHONWARNINGS="ignore")
     proc = subprocess.run([sys.executable, str(REPO / "train.py"), *args], cwd=tmp_path, env=env,
-                          capture_output=True, text=True, timeout=timeout)
+                          capture_output=True, text=True, timeout=timeout, check=False)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     return proc
 

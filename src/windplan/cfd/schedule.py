@@ -105,7 +105,7 @@ class Schedule:
         """
         per = check_finite("steps_per_flow_through", steps_per_flow_through, minimum=0.0, strict=True)
         def steps(name: str, value: float) -> int:
-            return max(1, int(round(check_finite(name, value, minimum=0.0, strict=True) * per)))
+            return max(1, round(check_finite(name, value, minimum=0.0, strict=True) * per))
         return cls(steps("total", total), steps("average_start", average_start),
                    steps("average_every", average_every), check_every=check_every)
 

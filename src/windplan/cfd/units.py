@@ -139,7 +139,7 @@ class LatticeUnits:
 
     def steps_for_time(self, seconds: float) -> int:
         """Whole number of time steps covering ``seconds`` [s] (rounded up)."""
-        return int(math.ceil(check_finite("time", seconds, minimum=0.0) / self.dt - 1e-9))
+        return math.ceil(check_finite("time", seconds, minimum=0.0) / self.dt - 1e-9)
 
     def summary(self) -> dict[str, float]:
         """Plain-data description for logs and JSON."""

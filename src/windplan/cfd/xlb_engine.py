@@ -64,8 +64,9 @@ import contextlib
 import io
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any, Callable, ClassVar
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -94,14 +95,14 @@ BACKENDS: tuple[str, ...] = ("jax",)
 SMAGORINSKY_TO_XLB: float = 2.0 ** -0.25
 
 _XLB_LOCK = threading.RLock()
-_RUNNERS: dict[tuple[Any, ...], "_Runner"] = {}
+_RUNNERS: dict[tuple[Any, ...], _Runner] = {}
 
 
 def _import_xlb() -> Any:
     """``xlb`` with its start-up chatter silenced; a clear error when it (or jax/warp) is missing."""
     try:
         with contextlib.redirect_stdout(io.StringIO()):
-            import xlb  # noqa: F401
+            import xlb
     except ImportError as exc:  # pragma: no cover - depends on the environment
         raise EngineUnavailableError(f"the xlb engine could not import {exc.name or exc}: run `{XLB_INSTALL_HINT}`") \
             from exc
@@ -149,7 +150,7 @@ def _specular_top(f_pre: Any, f_post: Any, c: np.ndarray, top_fluid: Any) -> Any
     return f_post
 
 
-def _build_runner(solver: "XlbSolver", shape: tuple[int, int, int], profile: np.ndarray) -> _Runner:
+def _build_runner(solver: XlbSolver, shape: tuple[int, int, int], profile: np.ndarray) -> _Runner:
     """Build XLB's operators and jit one time step (and a loop of them) for ``shape``.
 
     ``profile`` is the inlet velocity [cells/step] at the node heights, shape ``(nz,)``.
@@ -176,7 +177,7 @@ def _build_runner(solver: "XlbSolver", shape: tuple[int, int, int], profile: np.
         velocity_set = vs_class(precision_policy=precision, compute_backend=backend)
         # Some XLB operators build helpers from the global default configuration: set it first.
         xlb.init(velocity_set=velocity_set, default_backend=backend, default_precision_policy=precision)
-        kw = dict(velocity_set=velocity_set, precision_policy=precision, compute_backend=backend)
+        kw = {"velocity_set": velocity_set, "precision_policy": precision, "compute_backend": backend}
         grid = grid_factory(shape, compute_backend=backend)
         stream = Stream(**kw)
         macroscopic = Macroscopic(**kw)
@@ -248,7 +249,7 @@ def _build_runner(solver: "XlbSolver", shape: tuple[int, int, int], profile: np.
                    devices=int(grid.nDevices), ids=ids, build_time_s=time.perf_counter() - t0)
 
 
-def _runner(solver: "XlbSolver", shape: tuple[int, int, int], profile: np.ndarray) -> _Runner:
+def _runner(solver: XlbSolver, shape: tuple[int, int, int], profile: np.ndarray) -> _Runner:
     """The memoised :class:`_Runner` for this configuration, grid shape and inlet profile."""
     key = (solver.collision, solver.lattice_name, solver.outlet, round(solver.smagorinsky, 12), shape,
            np.asarray(profile, dtype=np.float32).tobytes())
@@ -267,7 +268,7 @@ class XlbSimulation:
     a JAX array ``(q, nx, ny, nz)`` float32.
     """
 
-    def __init__(self, model_scene: Scene, inflow: Inflow, units: LatticeUnits, solver: "XlbSolver",
+    def __init__(self, model_scene: Scene, inflow: Inflow, units: LatticeUnits, solver: XlbSolver,
                  seed: int) -> None:
         import jax
         import jax.numpy as jnp

@@ -180,7 +180,7 @@ def flight_challenge(
     """
     w = weights if weights is not None else ChallengeWeights.informed()
     if not isinstance(w, ChallengeWeights):
-        raise ValueError(f"weights must be a ChallengeWeights, got {type(w).__name__}")
+        raise TypeError(f"weights must be a ChallengeWeights, got {type(w).__name__}")
     terms = challenge_terms(velocity, k, occupancy, dx, w.sigma_m)
     # G and k may leave [0, 1] inside buildings only; clip the fluid terms to be safe anyway
     flow = w.w2 * np.clip(terms.gradient, 0.0, 1.0) + np.clip(terms.tke, 0.0, 1.0)

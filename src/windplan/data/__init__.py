@@ -5,8 +5,8 @@ Imports only :mod:`windplan.conventions`, :mod:`windplan.geometry` and
 """
 
 from windplan.data.errors import DataError
-from windplan.data.stats import NormStats, compute_stats
 from windplan.data.splits import split_by_geometry
+from windplan.data.stats import NormStats, compute_stats
 from windplan.data.transforms import fit_grid, mirror_y, padded_shape, unfit_grid
 
 __all__ = ["DataError", "NormStats", "compute_stats", "fit_grid", "mirror_y", "padded_shape",

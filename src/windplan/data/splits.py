@@ -19,12 +19,12 @@ from windplan.data.errors import DataError
 SPLITS: tuple[str, ...] = ("train", "val", "test", "heldout")
 
 
-def _target(size: float | int, total: int, name: str) -> int:
+def _target(size: float, total: int, name: str) -> int:
     """A split size as a number of samples: a fraction in [0, 1) of ``total``, or a count >= 1."""
     if isinstance(size, bool) or size < 0:
         raise DataError(f"split size {name}={size!r} must be a fraction in [0, 1) or a sample count >= 1")
     if size < 1:
-        return int(round(float(size) * total))
+        return round(float(size) * total)
     if float(size) != int(size):
         raise DataError(f"split size {name}={size!r} above 1 must be a whole number of samples")
     return int(size)
@@ -40,7 +40,7 @@ def heldout_geometries(geometry_ids: Sequence[str], families: Sequence[str], *, 
 
 
 def split_by_geometry(
-    geometry_ids: Sequence[str], val: float | int = 0.1, test: float | int = 0.1, seed: int = 0,
+    geometry_ids: Sequence[str], val: float = 0.1, test: float = 0.1, seed: int = 0,
     heldout: Collection[str] = (),
 ) -> dict[str, list[int]]:
     """Assign whole geometries to train / val / test / heldout; return the sample indices of each split.

@@ -46,7 +46,7 @@ def plot_flights(challenge: np.ndarray, occupancy: np.ndarray, dx: float, origin
     plt = pyplot()
     out = Path(out_dir)
     origin = np.asarray(origin, float)
-    nx, ny, nz = challenge.shape
+    nx, ny, _nz = challenge.shape
     z_mean = float(np.mean([log.target[:, 2].mean() for _, logs in flights.values() for log in logs]))
     k = int(cell_index((origin[0], origin[1], z_mean), origin, dx, challenge.shape)[2])
     extent = (origin[0], origin[0] + nx * dx, origin[1], origin[1] + ny * dx)

@@ -96,6 +96,6 @@ def scene_from_mesh(
         X, Y, Z = np.meshgrid(*(centres[a][sel[a]] for a in range(3)), indexing="ij")
         inside = mesh.contains(np.column_stack([X.ravel(), Y.ravel(), Z.ravel()]))
         occ[np.ix_(*sel)] = inside.reshape(X.shape)
-    source = {"kind": "mesh", "file": str(path), "scale": scale, "faces": int(len(mesh.faces)),
+    source = {"kind": "mesh", "file": str(path), "scale": scale, "faces": len(mesh.faces),
               "mesh_volume_m3": float(mesh.volume)}
     return Scene(occ, dx, domain.lo, name=name or Path(path).stem, source=source)

@@ -34,6 +34,7 @@ import shapely
 from pyproj import CRS, Transformer
 from pyproj.aoi import AreaOfInterest
 from pyproj.database import query_utm_crs_info
+from pyproj.exceptions import CRSError
 from shapely.geometry import MultiPolygon, Polygon
 from shapely.geometry.base import BaseGeometry
 
@@ -491,7 +492,7 @@ def load_buildings(
         crs = utm_crs(lon_c, lat_c)
     try:
         crs_obj = CRS.from_user_input(crs)
-    except Exception as err:  # pyproj raises CRSError, a plain Exception subclass
+    except CRSError as err:
         raise GeometryError(f"unknown CRS {crs!r}: {err}") from None
     if not crs_obj.is_projected:
         raise GeometryError(f"CRS {crs!r} is not a projected (metric) CRS")
@@ -501,10 +502,10 @@ def load_buildings(
     stats: Counter[str] = Counter(counts)
     kept: list[_Raw] = []
     for raw in raws:
-        if raw.tags.get("building", "").strip().lower() == "roof" and not _is_on(raw.tags.get("building:part")):
-            if not keep_roofs:
-                stats["roofs_skipped"] += 1
-                continue
+        roof = raw.tags.get("building", "").strip().lower() == "roof" and not _is_on(raw.tags.get("building:part"))
+        if roof and not keep_roofs:
+            stats["roofs_skipped"] += 1
+            continue
         kept.append(raw)
     projected = _project([r.geom for r in kept], transformer)
 

@@ -200,7 +200,7 @@ def grid_shape(extent: tuple[float, float, float], dx: float) -> tuple[int, int,
     """Number of cells covering ``extent`` [m] at spacing ``dx`` [m] (rounded to whole cells)."""
     dx = check_positive("dx", dx)
     sizes = [check_positive(f"domain size along {a}", e) for a, e in zip("xyz", extent)]
-    shape = tuple(max(1, int(round(s / dx))) for s in sizes)
+    shape = tuple(max(1, round(float(s) / dx)) for s in sizes)
     return shape  # type: ignore[return-value]
 
 

@@ -332,7 +332,7 @@ def list_tiles(
         return []
 
     def centres(lo: float, hi: float) -> np.ndarray:
-        n = int(math.floor((hi - lo - footprint) / step + 1e-9)) + 1
+        n = math.floor((hi - lo - footprint) / step + 1e-9) + 1
         used = (n - 1) * step + footprint
         # Centre the grid of candidates so the unused margin is shared by both sides.
         return lo + (hi - lo - used) / 2 + half + step * np.arange(n)

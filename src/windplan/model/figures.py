@@ -24,7 +24,7 @@ def prediction_figure(target: np.ndarray, pred: np.ndarray, fluid: np.ndarray, d
     nx, ny, nz = fluid.shape
     k = nz // 4 if z_index is None else z_index
     j = ny // 2
-    speed = lambda f: np.linalg.norm(f[:3], axis=0)  # noqa: E731
+    speed = lambda f: np.linalg.norm(f[:3], axis=0)
     quantities = [("|U| [m/s]", speed(target), speed(pred)), ("k [m²/s²]", target[3], pred[3])]
     fig = Figure(figsize=(16, 9), layout="constrained")
     axes = fig.subplots(3, 4)

@@ -250,8 +250,8 @@ def plan_flight(
     dense = np.vstack([p0, res.points[1:-1], p1]) if len(res.points) > 1 else np.vstack([p0, p1])
     waypoints = shortcut(dense, checker, cost, rel_tol=shortcut_tol)
     traj = fit_trajectory(waypoints, v_max=v_max, a_max=a_max, checker=checker)
-    kw = dict(dx=dx, origin=origin)
-    t, pos = traj.sample(max(traj.duration / 4000, dx / (8 * v_max)))
+    kw = {"dx": dx, "origin": origin}
+    _t, pos = traj.sample(max(traj.duration / 4000, dx / (8 * v_max)))
     costs = {
         "grid_path": res.cost,
         "grid_path_on_cost": path_cost(cost, res.cells, dx=dx),

@@ -90,7 +90,7 @@ class ClearanceChecker:
         distance holds the radius along the whole segment."""
         h = self.dx / 8 if step is None else float(step)
         length = float(np.linalg.norm(np.subtract(b, a)))
-        n = max(1, int(math.ceil(length / h)))
+        n = max(1, math.ceil(length / h))
         s = np.linspace(0.0, 1.0, n + 1)[:, None]
         pts = np.asarray(a) + s * (np.asarray(b) - np.asarray(a))
         return bool(self.safe(pts, self.sampling_margin(length / n)).all())

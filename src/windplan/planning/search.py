@@ -432,7 +432,7 @@ def _bidirectional(
     def backward() -> None:
         try:
             back.append(half_search(g, 1, dist_b, done_b, parent_b, dist_f))
-        except Exception as exc:  # handed to the caller below
+        except Exception as exc:  # noqa: BLE001 (any failure of this thread is handed to the caller below)
             ready.abort()
             back.append(exc)
 
@@ -543,7 +543,7 @@ def polyline_cost(
     for a, d, length in zip(p[:-1], seg, seg_len):
         if length == 0:
             continue
-        n = max(1, int(math.ceil(length / h)))
+        n = max(1, math.ceil(length / h))
         s = np.linspace(0.0, 1.0, n + 1)[:, None]
         q = a + s * d
         idx = cell_index(q, org, dx, c.shape)

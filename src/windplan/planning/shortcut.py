@@ -48,7 +48,7 @@ def shortcut(
         raise PlanningError(f"rel_tol must be >= 0, got {rel_tol!r}")
     if len(p) <= 2:
         return p.copy()
-    kw = dict(dx=checker.dx, origin=tuple(checker.origin))
+    kw = {"dx": checker.dx, "origin": tuple(checker.origin)}
     if cost is not None:
         step_cost = np.array([polyline_cost(cost, p[i : i + 2], **kw) for i in range(len(p) - 1)])
         cum = np.concatenate([[0.0], np.cumsum(step_cost)])

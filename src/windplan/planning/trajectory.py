@@ -102,7 +102,7 @@ class Trajectory:
         """Times ``(n,)`` [s] every ``dt`` (plus the end) and positions ``(n, 3)`` [m]."""
         if not dt > 0:
             raise PlanningError(f"dt must be > 0 s, got {dt!r}")
-        n = max(1, int(math.ceil(self.duration / dt)))
+        n = max(1, math.ceil(self.duration / dt))
         t = np.linspace(0.0, self.duration, n + 1)
         return t, self.position(t)
 
@@ -150,7 +150,7 @@ def _dedupe(waypoints: np.ndarray) -> np.ndarray:
 
 def limits_report(traj: Trajectory, dt: float) -> tuple[float, float]:
     """Largest sampled speed [m/s] and acceleration magnitude [m/s^2] at samples every ``dt`` [s]."""
-    n = max(2, int(math.ceil(traj.duration / dt)) + 1)
+    n = max(2, math.ceil(traj.duration / dt) + 1)
     t = np.linspace(0.0, traj.duration, n)
     v = np.linalg.norm(traj.velocity(t), axis=1).max()
     a = np.linalg.norm(traj.acceleration(t), axis=1).max()
@@ -217,7 +217,7 @@ def fit_trajectory(
         if checker is None:
             return traj
         v_peak = max(limits_report(traj, traj.duration / 200)[0], 1e-9)
-        n = max(2, int(math.ceil(traj.duration * v_peak / (checker.dx / 8))) + 1)
+        n = max(2, math.ceil(traj.duration * v_peak / (checker.dx / 8)) + 1)
         t = np.linspace(0.0, traj.duration, n)
         pos = traj.position(t)
         spacing = float(np.linalg.norm(np.diff(pos, axis=0), axis=1).max())

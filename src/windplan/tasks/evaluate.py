@@ -28,7 +28,7 @@ from omegaconf import DictConfig
 
 from windplan.data.dataset import read_model_frame
 from windplan.data.transforms import fit_grid, unfit_grid
-from windplan.errors import plain
+from windplan.errors import plain, plural
 from windplan.model.inference import Surrogate, load_surrogate
 from windplan.model.metrics import normalised_l2
 from windplan.tasks.cli import TaskError
@@ -123,8 +123,8 @@ def evaluate(surrogate: Surrogate, datamodule: Any, split: str = "test", figure_
             writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
             writer.writeheader()
             writer.writerows(rows)
-        lines = [f"Held-out split `{split}`: {len(refs)} samples; mean per-sample normalised L2 error "
-                 f"(fluid cells, physical units).", "", "| predictor | " + " | ".join(keys) + " |",
+        lines = [(f"Held-out split `{split}`: {plural(len(refs), 'sample')}; mean per-sample normalised L2 error "
+                  f"(fluid cells, physical units)."), "", "| predictor | " + " | ".join(keys) + " |",
                  "|---|" + "---|" * len(keys)]
         lines += [f"| {name} | " + " | ".join(f"{summary[name][k]:.4f}" for k in keys) + " |"
                   for name in ("model", *BASELINES)]

@@ -181,7 +181,7 @@ def comparison(cases: list[Case], scene: Scene, cfd: np.ndarray | None, informed
     for case in cases:
         plan = case.plan
         assert plan is not None
-        t, pos = plan.trajectory.sample(0.02)
+        _t, pos = plan.trajectory.sample(0.02)
         row: dict[str, Any] = {
             "source": case.source,
             "path_length_m": float(np.linalg.norm(np.diff(pos, axis=0), axis=1).sum()),
