@@ -5,7 +5,7 @@
 Rasterises the densest 500 m Helsinki tile into 256 x 256 x 80 cells at 4 m (the paper's
 volume), then times the signed distance field of that tile with both EDT back-ends in the
 same process and prints their ratio (machines here are noisy: compare ratios, not seconds).
-Goals (issue 2): rasterise <= 50 ms, SDF <= 1.5 s on 2 cores.
+Goals: rasterise <= 50 ms, SDF <= 1.5 s on 2 cores.
 """
 
 from __future__ import annotations
@@ -42,8 +42,8 @@ def main() -> None:
     buildings, report = load_buildings(DATA / "helsinki_centre.osm.pbf")
     load_s = time.perf_counter() - t0
     centre = densest_centre(buildings, 500.0, extent=report.extent)
-    cut = lambda: cut_tile(buildings, report.crs, centre, 500.0, 4.0, (256, 256, 80), report=report)  # noqa: E731
-    cut_oblique = lambda: cut_tile(buildings, report.crs, centre, 500.0, 4.0, (256, 256, 80),  # noqa: E731
+    cut = lambda: cut_tile(buildings, report.crs, centre, 500.0, 4.0, (256, 256, 80), report=report)
+    cut_oblique = lambda: cut_tile(buildings, report.crs, centre, 500.0, 4.0, (256, 256, 80),
                                    wind_from_deg=225.0, report=report)
     raster_s, scene = timed(cut, args.repeats)
     raster_oblique_s, _ = timed(cut_oblique, args.repeats)

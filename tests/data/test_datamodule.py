@@ -11,10 +11,9 @@ from windplan.cfd.shards import ShardError, list_shards
 from windplan.data import DataError, NormStats, compute_stats, fit_grid, mirror_y, padded_shape, split_by_geometry
 from windplan.data.datamodule import ShardDataModule
 from windplan.data.dataset import read_model_frame
-from windplan.geometry.rotation import fields_to_model
 from windplan.data.splits import geometries_of
 from windplan.geometry import Scene
-from windplan.geometry.rotation import fields_to_world, to_model_frame
+from windplan.geometry.rotation import fields_to_model, fields_to_world, to_model_frame
 
 
 def test_geometry_split_has_no_leakage_and_is_deterministic():
@@ -24,7 +23,7 @@ def test_geometry_split_has_no_leakage_and_is_deterministic():
     assert a != split_by_geometry(ids, val=0.2, test=0.1, seed=4)
     geoms = geometries_of(ids, a)
     assert not (geoms["train"] & geoms["val"]) and not (geoms["train"] & geoms["test"]) and not (geoms["val"] & geoms["test"])
-    assert sorted(sum(a.values(), [])) == list(range(100))
+    assert sorted(i for part in a.values() for i in part) == list(range(100))
     assert (len(a["val"]), len(a["test"])) == (20, 10)
 
 
@@ -118,11 +117,14 @@ def test_bad_shards_are_skipped_named_and_the_rest_still_load(shard_dir, tmp_pat
     with h5py.File(shards[1], "a") as f:
         f["samples/g001-s01/u"][0, 0, 0] = np.nan
     (tmp_path / "zz-truncated.h5").write_bytes(shards[2].read_bytes()[:500])
+    with h5py.File(shards[3], "a") as f:  # the header check the CFD stage's reader makes, too
+        f.attrs["schema_version"] = 2
     with caplog.at_level(logging.WARNING):
         dm = ShardDataModule(tmp_path, multiple=8)
         dm.prepare_split()
-    assert len(dm.refs) == 12 - 2 and len(dm.skipped) == 3
+    assert len(dm.refs) == 12 - 2 - 2 and len(dm.skipped) == 4
     text = caplog.text
+    assert f"{shards[3].name} has schema version 2; this windplan reads version 1" in text
     assert "'g000-s00'" in text and shards[0].name in text and "missing arrays ['k']" in text
     assert "'g001-s01'" in text and shards[1].name in text and "u holds 1 NaN" in text
     assert "zz-truncated.h5" in text
@@ -205,7 +207,7 @@ def test_heldout_families_and_geometries_never_reach_training():
     split = split_by_geometry(ids, val=0.1, test=0.1, seed=0, heldout=held)
     geoms = geometries_of(ids, split)
     assert geoms["heldout"] == held and not held & (geoms["train"] | geoms["val"] | geoms["test"])
-    assert sorted(sum(split.values(), [])) == list(range(len(ids)))
+    assert sorted(i for part in split.values() for i in part) == list(range(len(ids)))
     # val and test sizes are fractions of what is not held out (50 samples -> about 5 each)
     assert abs(len(split["val"]) - 5) <= 1
     assert abs(len(split["test"]) - 5) <= 1

@@ -26,7 +26,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import tempfile
 import time
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -37,6 +36,8 @@ import numpy as np
 
 from windplan import __version__
 from windplan.conventions import FIELD_CHANNELS
+from windplan.errors import WindplanError
+from windplan.files import atomic_path
 
 SCHEMA = "windplan.cfd-shard"
 SCHEMA_VERSION = 1
@@ -62,7 +63,7 @@ SAMPLE_ATTRS: dict[str, str] = {
 }
 
 
-class ShardError(ValueError):
+class ShardError(WindplanError, ValueError):
     """A shard or sample that does not follow the schema (named in the message)."""
 
 
@@ -138,32 +139,19 @@ def write_shard(path: str | os.PathLike[str], samples: Sequence[Sample], flow_dt
         s.validate()
         if flow_dtype == "float16" and np.abs(s.fields).max() > np.finfo(np.float16).max:
             raise ShardError(f"sample {s.sample_id!r}: values exceed the float16 range")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp_name = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    tmp = Path(tmp_name)
-    try:
-        with h5py.File(tmp, "w") as f:
-            f.attrs.update(schema=SCHEMA, schema_version=SCHEMA_VERSION, windplan_version=__version__,
-                           created_utc=time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()))
-            root = f.create_group("samples")
-            for s in samples:
-                g = root.create_group(s.sample_id)
-                grid = s.occupancy.shape
-                opts = {"chunks": grid, "compression": "gzip", "compression_opts": 4, "shuffle": True}
-                g.create_dataset("sdf", data=np.asarray(s.sdf, np.float32), **opts)
-                g.create_dataset("occupancy", data=np.asarray(s.occupancy, np.uint8), **opts)
-                for name, arr in zip(FIELD_CHANNELS, s.fields):
-                    g.create_dataset(name, data=np.asarray(arr, flow_dtype), **opts)
-                g.attrs.update({k: _h5_value(v) for k, v in s.attrs.items()})
-        # mkstemp makes the file private (0600); a dataset is meant to be shared.
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
+    with atomic_path(path) as tmp, h5py.File(tmp, "w") as f:
+        f.attrs.update(schema=SCHEMA, schema_version=SCHEMA_VERSION, windplan_version=__version__,
+                       created_utc=time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()))
+        root = f.create_group("samples")
+        for s in samples:
+            g = root.create_group(s.sample_id)
+            grid = s.occupancy.shape
+            opts = {"chunks": grid, "compression": "gzip", "compression_opts": 4, "shuffle": True}
+            g.create_dataset("sdf", data=np.asarray(s.sdf, np.float32), **opts)
+            g.create_dataset("occupancy", data=np.asarray(s.occupancy, np.uint8), **opts)
+            for name, arr in zip(FIELD_CHANNELS, s.fields):
+                g.create_dataset(name, data=np.asarray(arr, flow_dtype), **opts)
+            g.attrs.update({k: _h5_value(v) for k, v in s.attrs.items()})
     return path
 
 
@@ -175,7 +163,8 @@ def _h5_value(value: Any) -> Any:
     return value
 
 
-def _check_root(f: Any, path: Path) -> None:
+def check_header(f: Any, path: str | os.PathLike[str]) -> None:
+    """Refuse an open HDF5 file that is not a windplan shard of the schema version this code reads (ShardError)."""
     if f.attrs.get("schema") != SCHEMA or "samples" not in f:
         raise ShardError(f"{path} is not a windplan CFD shard (schema {f.attrs.get('schema')!r})")
     version = int(f.attrs.get("schema_version", -1))
@@ -204,7 +193,7 @@ def sample_ids(path: str | os.PathLike[str]) -> list[str]:
     path = Path(path)
     try:
         with h5py.File(path, "r") as f:
-            _check_root(f, path)
+            check_header(f, path)
             return list(f["samples"].keys())
     except OSError as exc:
         raise ShardError(f"cannot open shard {path}: {exc}") from exc
@@ -220,7 +209,7 @@ def iter_samples(path: str | os.PathLike[str]) -> Iterator[Sample]:
     except OSError as exc:
         raise ShardError(f"cannot open shard {path}: {exc}") from exc
     with f:
-        _check_root(f, path)
+        check_header(f, path)
         for sid in f["samples"]:
             yield read_group(f["samples"][sid], where=f" in {path.name}")
 

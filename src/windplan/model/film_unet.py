@@ -1,6 +1,6 @@
 """FiLM-conditioned 3D U-Net: signed distance (+ height) and incident speed -> u, v, w, k.
 
-The paper's surrogate (MISSION §2): a 3D U-Net over the 256 x 256 x 80 volume with
+The paper's surrogate: a 3D U-Net over the 256 x 256 x 80 volume with
 Feature-wise Linear Modulation on the incident speed, 9.9 x 10^7 parameters. ``depth``
 counts resolution levels, so a network of depth ``d`` halves the grid ``d - 1`` times and
 takes grids whose every axis is a multiple of ``2 ** (depth - 1)``
@@ -15,6 +15,7 @@ from typing import Any
 import torch
 from torch import nn
 
+from windplan.errors import WindplanError
 from windplan.model.blocks import Down, ResBlock, SpeedEmbedding, Up, group_count
 
 #: Named sizes. ``paper`` matches the paper's 9.9e7 parameters; ``cpu_small`` trains on 2 CPU cores.
@@ -24,7 +25,7 @@ PRESETS: dict[str, dict[str, int]] = {
 }
 
 
-class GridError(ValueError):
+class GridError(WindplanError, ValueError):
     """A grid the network cannot take (not a multiple of its downsampling factor)."""
 
 

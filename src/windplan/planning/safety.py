@@ -7,6 +7,7 @@ import math
 import numpy as np
 from scipy import ndimage
 
+from windplan.conventions import cell_index
 from windplan.geometry.sdf import signed_distance
 from windplan.planning.errors import PlanningError
 
@@ -68,8 +69,7 @@ class ClearanceChecker:
         p = np.atleast_2d(np.asarray(points, dtype=float))
         ok = np.all((p >= self.origin) & (p <= self.upper), axis=1)
         ok &= p[:, 2] >= self.origin[2] + self.radius
-        idx = np.floor((p - self.origin) / self.dx).astype(np.int64)
-        idx = np.clip(idx, 0, np.asarray(self.occupancy.shape) - 1)
+        idx = cell_index(p, self.origin, self.dx, self.occupancy.shape)
         ok &= ~self.occupancy[idx[:, 0], idx[:, 1], idx[:, 2]]
         ok &= self.distance(p) >= self.radius + margin
         return ok
@@ -90,7 +90,7 @@ class ClearanceChecker:
         distance holds the radius along the whole segment."""
         h = self.dx / 8 if step is None else float(step)
         length = float(np.linalg.norm(np.subtract(b, a)))
-        n = max(1, int(math.ceil(length / h)))
+        n = max(1, math.ceil(length / h))
         s = np.linspace(0.0, 1.0, n + 1)[:, None]
         pts = np.asarray(a) + s * (np.asarray(b) - np.asarray(a))
         return bool(self.safe(pts, self.sampling_margin(length / n)).all())

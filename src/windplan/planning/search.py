@@ -108,6 +108,8 @@ from typing import Literal
 
 import numpy as np
 
+from windplan.conventions import cell_index
+from windplan.errors import plain
 from windplan.geometry.scene import Box
 from windplan.planning import _kernels
 from windplan.planning.errors import PlanningError
@@ -187,10 +189,10 @@ def check_endpoint(
     shape = np.shape(impassable)
     domain = Box(tuple(org), tuple(org + np.asarray(shape) * dx))
     if not domain.contains(p):
-        raise PlanningError(f"{name} {tuple(p)} lies outside the domain {domain.as_dict()}")
+        raise PlanningError(f"{name} {plain(p)} lies outside the domain {domain}")
     if corridor is not None and not corridor.contains(p):
-        raise PlanningError(f"{name} {tuple(p)} lies outside the corridor {corridor.as_dict()}")
-    idx = point_to_index(p, org, dx, shape)
+        raise PlanningError(f"{name} {plain(p)} lies outside the corridor {corridor}")
+    idx = cell_index(p, org, dx, shape)
     if impassable[tuple(idx)]:
         raise PlanningError(f"{name} cell {tuple(int(v) for v in idx)} is impassable: it lies inside a building")
     return p, idx
@@ -210,20 +212,14 @@ def check_cost(cost: np.ndarray, name: str = "cost") -> np.ndarray:
     c = np.asarray(c, dtype=np.float64)
     nan = np.isnan(c)
     if nan.any():
-        raise PlanningError(f"{name} contains {int(nan.sum())} NaN cells (first at {tuple(np.argwhere(nan)[0])})")
+        raise PlanningError(f"{name} contains {int(nan.sum())} NaN cells (first at {plain(np.argwhere(nan)[0])})")
     bad = c <= 0
     if bad.any():
         raise PlanningError(
             f"{name} must be > 0 everywhere (+inf marks impassable cells); {int(bad.sum())} cells are <= 0, "
-            f"minimum {c.min()!r}"
+            f"minimum {plain(c.min())}"
         )
     return c
-
-
-def point_to_index(point: np.ndarray, origin: np.ndarray, dx: float, shape: tuple[int, ...]) -> np.ndarray:
-    """Index ``(i, j, k)`` of the cell containing ``point`` [m] (upper faces belong to the last cell)."""
-    idx = np.floor((point - origin) / dx).astype(np.int64)
-    return np.minimum(np.maximum(idx, 0), np.asarray(shape) - 1)
 
 
 def corridor_index_bounds(
@@ -436,7 +432,7 @@ def _bidirectional(
     def backward() -> None:
         try:
             back.append(half_search(g, 1, dist_b, done_b, parent_b, dist_f))
-        except Exception as exc:  # handed to the caller below
+        except Exception as exc:  # noqa: BLE001 (any failure of this thread is handed to the caller below)
             ready.abort()
             back.append(exc)
 
@@ -547,10 +543,10 @@ def polyline_cost(
     for a, d, length in zip(p[:-1], seg, seg_len):
         if length == 0:
             continue
-        n = max(1, int(math.ceil(length / h)))
+        n = max(1, math.ceil(length / h))
         s = np.linspace(0.0, 1.0, n + 1)[:, None]
         q = a + s * d
-        idx = point_to_index(q, org, dx, c.shape)
+        idx = cell_index(q, org, dx, c.shape)
         v = c[idx[:, 0], idx[:, 1], idx[:, 2]]
         total += float(np.trapezoid(v, dx=length / n))
     return total

@@ -13,13 +13,14 @@ from typing import Any
 from omegaconf import DictConfig, OmegaConf
 
 from windplan.cfd.campaign import plan_samples, run_campaign, sample_from_result
+from windplan.cfd.engines import make_solver
 from windplan.cfd.errors import CfdError
 from windplan.cfd.inflow import Inflow
 from windplan.cfd.schedule import Schedule, flow_through_steps
 from windplan.cfd.shards import write_shard
-from windplan.cfd.solver import Solver, make_solver
+from windplan.cfd.solver import Solver
 from windplan.geometry import Scene
-from windplan.tasks.scenes import build_scene, osm_load_options
+from windplan.tasks.scenario import build_scene, osm_load_options
 
 log = logging.getLogger(__name__)
 
@@ -55,7 +56,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     solver = solver_from(cfg)
     if cfg.get("campaign") is not None:
         return _campaign(cfg, solver)
-    spec = OmegaConf.to_container(cfg.scenario, resolve=True)
+    spec = OmegaConf.to_container(cfg.scenario, resolve=True, throw_on_missing=True)
     scene = build_scene(spec)
     inflow = Inflow(speed=cfg.speed, wind_from_deg=cfg.wind_from_deg, **spec.get("inflow", {}))
     schedule = make_schedule(cfg.schedule, scene, inflow)
@@ -71,7 +72,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
                        f"{out / 'diagnostics.json'}")
     sample = sample_from_result(scene.name, scene.name, result, int(cfg.seed), engine_version(solver.name))
     write_shard(out / "flow.h5", [sample], flow_dtype=cfg.flow_dtype)
-    from windplan.cfd.plots import plot_flow_slices
+    from windplan.cfd.figures import plot_flow_slices
 
     plot_flow_slices(result.fields, scene, out / "flow.png",
                      title=f"{scene.name}: {inflow.speed:g} m/s from {inflow.wind_from_deg:g}°, {solver.name}")

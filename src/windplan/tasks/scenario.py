@@ -1,7 +1,8 @@
-"""Scene specifications (the ``scenario`` config group) to :class:`~windplan.geometry.Scene`.
+"""The ``scenario`` config group for every task: its scene, corridor and CFD flow.
 
-One place turns a scenario config into a scene, so every task (pictures, CFD, planning,
-flight) builds the same geometry from the same config.
+One place turns a scenario config into a :class:`~windplan.geometry.Scene` (and reads the
+flow shard computed for it), so every task (``scene.py``, ``simulate.py``, ``plan.py``,
+``fly.py``) builds the same geometry from the same config.
 """
 
 from __future__ import annotations
@@ -20,6 +21,17 @@ def corridor_of(spec: Mapping[str, Any]) -> Box | None:
     """The scenario's flight corridor as a :class:`Box`, or None when it has none."""
     box = spec.get("corridor")
     return None if box is None else Box(tuple(box["lo"]), tuple(box["hi"]))
+
+
+def scenario_option(cfg: Any) -> str:
+    """What to write after ``scenario=`` to get the scenario of ``cfg`` back: Hydra's choice of the config
+    group when running under Hydra (``helsinki``), else the scenario's name."""
+    try:
+        from hydra.core.hydra_config import HydraConfig
+
+        return str(HydraConfig.get().runtime.choices["scenario"])
+    except (ValueError, KeyError):  # not under @hydra.main (e.g. a composed config), or no scenario group
+        return str(cfg.scenario.name)
 
 
 def osm_load_options(spec: Mapping[str, Any]) -> dict[str, Any]:
