@@ -40,6 +40,7 @@ data:
     - kotka@497196,6710979
     - kotka@497196,6711099
     - kotka@496956,6711099
+  k_transform: sqrt        # sqrt(k)/U: k nl2 1.18 vs 2.83 (linear) after 8 epochs, others equal
 model:
   lr: 1.0e-3
   plateau_patience: 4

@@ -16,12 +16,13 @@ data:
   test: 0.1
   batch_size: 4
   heldout_families: [courtyards, staggered]
+  k_transform: sqrt        # sqrt(k)/U: k nl2 1.18 vs 2.83 (linear) after 8 epochs, others equal
 model:
   lr: 1.0e-3
   plateau_patience: 4
 trainer:
   max_epochs: 200
-  max_time: "00:01:30:00"   # the wall-clock budget on 2 shared cores
+  max_time: "00:02:30:00"   # the wall-clock budget on 2 shared cores
 callbacks:
   early_stopping:
     patience: 12
