@@ -1,7 +1,7 @@
 """Reproduce the paper's flight study in the simulator: plan, fly three times, score, compare.
 
     python bench/reproduce.py [--trials 3] [--workers 2] [--out outputs/reproduce]
-                              [--cases scenario1 scenario2 scenario2_w2] [--set backends.sim.turbulence=false ...]
+                              [--cases scenario1 scenario2 scenario2_w2] [--set backend.turbulence=false ...]
 
 For each case, ``plan.py compare=true`` plans with the surrogate, CFD and naive sources on
 the scene's shipped wind (scenario 2 again with ``challenge.w2=3``, the paper's
@@ -10,7 +10,7 @@ re-weighting), then ``fly.py backend=sim`` flies every plan ``--trials`` times t
 flights. The table prints our mean displacement beside the paper's (Renn, Stefan-Zavala et
 al., wind-tunnel flights with Crazyflies): what the simulator shows, not what we hoped.
 
-Goal (issue 6): in scenario 1 the naive plan's mean displacement is >= 2x that of both
+Goal: in scenario 1 the naive plan's mean displacement is >= 2x that of both
 informed plans, the paper's ordering. Outputs (plans, flight logs, metrics, figures) are kept
 under ``--out/<case>/{plan,fly}``; ``--out/reproduce.json`` and ``.md`` hold the table.
 """
@@ -57,8 +57,8 @@ def run_case(case: str, out: Path, trials: int, workers: int, fly_overrides: lis
 
 
 def table(results: dict) -> str:
-    lines = ["| case | plan | ours: mean displacement [cm] | paper [cm] | ours: mean angular velocity [rad/s] "
-             "| ours: accumulated challenge | contacts | completed |", "|---|---|---|---|---|---|---|---|"]
+    lines = [("| case | plan | ours: mean displacement [cm] | paper [cm] | ours: mean angular velocity [rad/s] "
+              "| ours: accumulated challenge | contacts | completed |"), "|---|---|---|---|---|---|---|---|"]
     for case, res in results.items():
         for source in ("surrogate", "cfd", "naive"):
             s = res["summary"][source]
@@ -86,7 +86,7 @@ def main() -> None:
     ap.add_argument("--workers", type=int, default=2, help="simulated flights in parallel processes")
     ap.add_argument("--out", type=Path, default=ROOT / "outputs" / "reproduce")
     ap.add_argument("--cases", nargs="+", default=list(CASES), choices=list(CASES))
-    ap.add_argument("--set", nargs="*", default=[], help="extra fly.py overrides, e.g. backends.sim.turbulence=false")
+    ap.add_argument("--set", nargs="*", default=[], help="extra fly.py overrides, e.g. backend.turbulence=false")
     args = ap.parse_args()
     results = {}
     for case in args.cases:

@@ -26,7 +26,7 @@ def _scene(geometry_id: str) -> Scene:
 
 @pytest.fixture(scope="module")
 def solver():
-    from windplan.cfd.solver import make_solver
+    from windplan.cfd import make_solver
 
     return make_solver("lbmpy", buffer_cells=4)
 
@@ -71,7 +71,7 @@ def test_parts_split_the_plan(tmp_path, solver):
 
 
 def test_unstable_runs_are_logged_and_never_sharded(tmp_path, solver):
-    from windplan.cfd.solver import make_solver
+    from windplan.cfd import make_solver
 
     touchy = make_solver("lbmpy", buffer_cells=4, max_lattice_velocity=1e-3)  # every moving run "explodes"
     plan = plan_samples(["g0"], 2, seed=1, speed_range=(2.0, 3.0))
@@ -102,12 +102,95 @@ def test_an_interrupted_campaign_keeps_finished_samples(tmp_path, solver):
     assert resumed.already_done == 2 and resumed.accepted == 2
 
 
+def test_an_engine_failure_stops_the_campaign_and_is_retried_on_resume(tmp_path, solver, monkeypatch):
+    from windplan.cfd.errors import EngineFailure
+    from windplan.cfd.lbmpy_engine import LbmpySimulation
+
+    plan = plan_samples(["g0", "g1"], 2, seed=4)
+    real_run = LbmpySimulation.run
+    simulations: list[LbmpySimulation] = []  # kept alive, so that no two share an identity
+
+    def run_then_fail(self, steps, sample=False):  # the engine dies (say, out of memory) in the third sample
+        if not any(s is self for s in simulations):
+            simulations.append(self)
+        if len(simulations) == 3 and self.step > 0:
+            raise MemoryError("cannot allocate the populations")
+        return real_run(self, steps, sample)
+
+    monkeypatch.setattr(LbmpySimulation, "run", run_then_fail)
+    with pytest.raises(EngineFailure, match="MemoryError: cannot allocate"):
+        run_campaign(plan, _scene, solver, SCHEDULE, tmp_path, shard_size=10, progress=False)
+    done, rejected = finished_ids(tmp_path)
+    assert done == {plan[0].sample_id, plan[1].sample_id}  # the finished ones were flushed
+    assert rejected == set() and not (tmp_path / REJECTED_LOG).exists()  # an engine failure is no rejection
+    monkeypatch.setattr(LbmpySimulation, "run", real_run)
+    resumed = run_campaign(plan, _scene, solver, SCHEDULE, tmp_path, shard_size=10, progress=False)
+    assert resumed.already_done == 2 and resumed.accepted == 2 and resumed.rejected == 0
+
+
+def test_a_single_run_reports_progress_and_fails_loudly(solver, monkeypatch):
+    from windplan.cfd.errors import EngineFailure
+    from windplan.cfd.inflow import Inflow
+    from windplan.cfd.lbmpy_engine import LbmpySimulation
+
+    seen = []
+    result = solver.solve(_scene("g0"), Inflow(3.0), SCHEDULE, progress=lambda step, total: seen.append((step, total)))
+    assert result.stable and seen[-1] == (SCHEDULE.total_steps, SCHEDULE.total_steps)
+    assert [s for s, _ in seen] == sorted({s for s, _ in seen})  # one call per stretch, in order
+
+    def broken(self, steps, sample=False):
+        raise RuntimeError("kernel crashed")
+
+    monkeypatch.setattr(LbmpySimulation, "run", broken)
+    with pytest.raises(EngineFailure, match="failed at step 0 of 120: RuntimeError: kernel crashed"):
+        solver.solve(_scene("g0"), Inflow(3.0), SCHEDULE)
+
+
+TERMINABLE = """
+import sys
+import numpy as np
+from windplan.cfd.campaign import plan_samples, run_campaign
+from windplan.cfd.schedule import Schedule
+from windplan.cfd import make_solver
+from windplan.geometry import Scene
+
+def scene(gid):
+    print("scene", gid, flush=True)
+    occ = np.zeros((32, 16, 16), dtype=bool)
+    occ[8:12, 6:10, :4] = True
+    return Scene(occ, 4.0, name=gid)
+
+plan = plan_samples(["g0", "g1", "g2"], 2, seed=2)
+run_campaign(plan, scene, make_solver("lbmpy", buffer_cells=4, threads=1), Schedule(400, 200, 10, check_every=200),
+             sys.argv[1], shard_size=100, progress=False)
+"""
+
+
+def test_sigterm_flushes_the_finished_samples(tmp_path):
+    import signal
+    import subprocess
+    import sys
+
+    script = tmp_path / "terminable.py"
+    script.write_text(TERMINABLE)
+    out = tmp_path / "campaign"
+    proc = subprocess.Popen([sys.executable, str(script), str(out)], stdout=subprocess.PIPE, text=True)
+    for line in proc.stdout:  # the second geometry starts: both samples of the first are finished, none flushed
+        if line.strip() == "scene g1":
+            break
+    assert not out.exists() or list_shards(out) == []
+    proc.send_signal(signal.SIGTERM)
+    assert proc.wait(timeout=120) != 0
+    done, _ = finished_ids(out)
+    assert {"g0-000", "g0-001"} <= done and len(done) <= 3
+
+
 KILLABLE = """
 import sys
 import numpy as np
 from windplan.cfd.campaign import plan_samples, run_campaign
 from windplan.cfd.schedule import Schedule
-from windplan.cfd.solver import make_solver
+from windplan.cfd import make_solver
 from windplan.geometry import Scene
 
 def scene(gid):

@@ -11,10 +11,9 @@ from windplan.cfd.shards import ShardError, list_shards
 from windplan.data import DataError, NormStats, compute_stats, fit_grid, mirror_y, padded_shape, split_by_geometry
 from windplan.data.datamodule import ShardDataModule
 from windplan.data.dataset import read_model_frame
-from windplan.geometry.rotation import fields_to_model
 from windplan.data.splits import geometries_of
 from windplan.geometry import Scene
-from windplan.geometry.rotation import fields_to_world, to_model_frame
+from windplan.geometry.rotation import fields_to_model, fields_to_world, to_model_frame
 
 
 def test_geometry_split_has_no_leakage_and_is_deterministic():
@@ -24,7 +23,7 @@ def test_geometry_split_has_no_leakage_and_is_deterministic():
     assert a != split_by_geometry(ids, val=0.2, test=0.1, seed=4)
     geoms = geometries_of(ids, a)
     assert not (geoms["train"] & geoms["val"]) and not (geoms["train"] & geoms["test"]) and not (geoms["val"] & geoms["test"])
-    assert sorted(sum(a.values(), [])) == list(range(100))
+    assert sorted(i for part in a.values() for i in part) == list(range(100))
     assert (len(a["val"]), len(a["test"])) == (20, 10)
 
 
@@ -118,11 +117,14 @@ def test_bad_shards_are_skipped_named_and_the_rest_still_load(shard_dir, tmp_pat
     with h5py.File(shards[1], "a") as f:
         f["samples/g001-s01/u"][0, 0, 0] = np.nan
     (tmp_path / "zz-truncated.h5").write_bytes(shards[2].read_bytes()[:500])
+    with h5py.File(shards[3], "a") as f:  # the header check the CFD stage's reader makes, too
+        f.attrs["schema_version"] = 2
     with caplog.at_level(logging.WARNING):
         dm = ShardDataModule(tmp_path, multiple=8)
         dm.prepare_split()
-    assert len(dm.refs) == 12 - 2 and len(dm.skipped) == 3
+    assert len(dm.refs) == 12 - 2 - 2 and len(dm.skipped) == 4
     text = caplog.text
+    assert f"{shards[3].name} has schema version 2; this windplan reads version 1" in text
     assert "'g000-s00'" in text and shards[0].name in text and "missing arrays ['k']" in text
     assert "'g001-s01'" in text and shards[1].name in text and "u holds 1 NaN" in text
     assert "zz-truncated.h5" in text
@@ -192,3 +194,63 @@ def test_statistics_are_of_speed_scaled_targets():
     np.testing.assert_allclose(stats.mean, shape.reshape(4, -1).mean(axis=1), rtol=1e-5)
     np.testing.assert_allclose(stats.std, shape.reshape(4, -1).std(axis=1), rtol=1e-4)
     assert speed_scale_factors([0.0])[0].tolist() == [SPEED_FLOOR] * 3 + [SPEED_FLOOR**2]
+
+
+def test_heldout_families_and_geometries_never_reach_training():
+    from windplan.data.splits import heldout_geometries
+
+    ids = [f"{fam}-tunnel-s{k}" for fam in ("blocks", "towers", "courtyards", "staggered") for k in range(10)
+           for _ in range(2)]
+    families = [gid.split("-")[0] for gid in ids]
+    held = heldout_geometries(ids, ["courtyards"], families_of=families, patterns=["staggered-tunnel-s[0-4]"])
+    assert held == {f"courtyards-tunnel-s{k}" for k in range(10)} | {f"staggered-tunnel-s{k}" for k in range(5)}
+    split = split_by_geometry(ids, val=0.1, test=0.1, seed=0, heldout=held)
+    geoms = geometries_of(ids, split)
+    assert geoms["heldout"] == held and not held & (geoms["train"] | geoms["val"] | geoms["test"])
+    assert sorted(i for part in split.values() for i in part) == list(range(len(ids)))
+    # val and test sizes are fractions of what is not held out (50 samples -> about 5 each)
+    assert abs(len(split["val"]) - 5) <= 1
+    assert abs(len(split["test"]) - 5) <= 1
+    assert split_by_geometry(ids, val=0.1, test=0.1, seed=0)["heldout"] == []
+
+
+def test_the_datamodule_holds_out_families_and_names_unknown_ones(tmp_path):
+    from windplan.data.synthetic import write_synthetic_dataset
+
+    write_synthetic_dataset(tmp_path, n_geometries=6, speeds=(3.0,), grid=(16, 16, 8), dx=4.0)
+    dm = ShardDataModule(tmp_path, val=0, test=0, heldout_geometries=["*1", "*2"], augment=False)
+    dm.prepare_split()
+    assert {r.family for r in dm.refs} == {"synthetic"}
+    assert len(dm.split["heldout"]) == 2 and {r.geometry_id[-1] for r in dm.split["heldout"]} == {"1", "2"}
+    assert len(dm.split["train"]) == 4 and len(dm.dataset("heldout")) == 2
+    everything = ShardDataModule(tmp_path, val=0, test=0, heldout_families=["synthetic", "courtyards"])
+    with pytest.raises(DataError, match="split 'train' is empty"):
+        everything.prepare_split()
+    with pytest.raises(DataError, match=r"held-out families \['domes'\] are neither procedural families"):
+        ShardDataModule(tmp_path, val=0, test=0, heldout_families=["domes"]).prepare_split()
+
+
+@pytest.mark.parametrize("k_transform", ["linear", "sqrt"])
+def test_targets_round_trip_through_the_k_transform(k_transform):
+    from windplan.data.stats import fields_to_targets, targets_to_fields
+
+    rng = np.random.default_rng(1)
+    shape = rng.normal(1.0, 0.3, size=(4, 6, 5, 4))
+    shape[3] = np.abs(shape[3]) * 0.05
+    fluid = np.ones((6, 5, 4), dtype=bool)
+    sdf = np.ones((6, 5, 4), dtype=np.float32)
+    samples = [(sdf, (shape * np.array([u, u, u, u * u])[:, None, None, None]).astype(np.float32), fluid, u)
+               for u in (2.0, 5.0)]
+    stats = compute_stats(samples, dx=1.0, k_transform=k_transform)
+    assert stats.k_transform == k_transform and NormStats.from_dict(stats.as_dict()) == stats
+    fields = torch.from_numpy(np.stack([s[1] for s in samples]))
+    speed = torch.tensor([2.0, 5.0])
+    targets = fields_to_targets(fields, speed, stats)
+    # standardised over the training samples: mean 0, std 1 per channel
+    np.testing.assert_allclose(targets.mean(dim=(0, 2, 3, 4)).numpy(), 0.0, atol=1e-5)
+    np.testing.assert_allclose(targets.std(dim=(0, 2, 3, 4), unbiased=False).numpy(), 1.0, atol=1e-4)
+    np.testing.assert_allclose(targets_to_fields(targets, speed, stats).numpy(), fields.numpy(), rtol=1e-5, atol=1e-7)
+    if k_transform == "sqrt":  # k is the square of a velocity scale: never negative, whatever the network says
+        assert float(targets_to_fields(torch.full_like(targets, -50.0), speed, stats)[:, 3].min()) >= 0.0
+    with pytest.raises(DataError, match="unknown k transform 'log'"):
+        compute_stats(samples, dx=1.0, k_transform="log")

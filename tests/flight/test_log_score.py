@@ -6,7 +6,8 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from windplan.flight import CflibBackend, FlightError, FlightLog, Geofence, NullBackend, load_flight_log
+from windplan.flight import FlightError, FlightLog, Geofence, NullBackend, load_flight_log
+from windplan.flight.cflib import CflibBackend, CflibOptions
 from windplan.flight.score import cumulative, score_flight, summarise
 from windplan.geometry import Box
 from windplan.planning import evaluate_poly4d
@@ -115,7 +116,7 @@ def test_every_backend_refuses_pieces_that_leave_the_geofence(backend, scenario1
         monkeypatch.setattr(SimBackend, "_vehicle", no_vehicle)
         fly = sim.fly
     else:
-        fly = CflibBackend("radio://0/80/2M/E7E7E7E7E7", dry_run=True).fly
+        fly = CflibBackend(CflibOptions("radio://0/80/2M/E7E7E7E7E7", dry_run=True)).fly
     with pytest.raises(FlightError, match=r"Poly4D pieces \(what the vehicle flies\) leave the geofence .* by 1[67]\.\d{3} m"):
         fly(bad, trial=0, seed=0)
 

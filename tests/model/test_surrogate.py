@@ -72,7 +72,7 @@ def test_predict_returns_world_frame_fields_with_solids_zeroed(trained_checkpoin
     model = to_model_frame(scene, 180.0)
     pm = surrogate.predict_model_frame(model.sdf(), 4.0)
     pm[:, model.occupancy] = 0.0
-    turn = lambda a: np.rot90(a, k=1, axes=(0, 1))  # noqa: E731
+    turn = lambda a: np.rot90(a, k=1, axes=(0, 1))
     np.testing.assert_allclose(out[0], turn(-pm[1]), atol=1e-5)
     np.testing.assert_allclose(out[1], turn(pm[0]), atol=1e-5)
     np.testing.assert_allclose(out[2], turn(pm[2]), atol=1e-5)
@@ -112,3 +112,38 @@ def test_loss_ignores_solids_and_padding(shard_dir):
     changed[batch["fluid"].expand_as(changed) == 0] = 1e3
     speed = batch["speed"]
     assert torch.equal(module._loss(pred, batch["fields"], batch["fluid"], speed), module._loss(pred, changed, batch["fluid"], speed))
+
+
+def test_loss_weights_pick_the_channels_that_count(shard_dir):
+    dm = ShardDataModule(shard_dir, multiple=4)
+    dm.setup("fit")
+    only_k = SurrogateModule(dm.stats.as_dict(), dm.dx, width=4, depth=3, emb_dim=8, loss_weights=[0, 0, 0, 1])
+    equal = SurrogateModule(dm.stats.as_dict(), dm.dx, width=4, depth=3, emb_dim=8)
+    batch = next(iter(dm.train_dataloader()))
+    speed, fluid = batch["speed"], batch["fluid"]
+    pred = equal.normalise(batch["fields"], speed)  # exact everywhere ...
+    pred[:, :3] += 1.0  # ... but wrong in u, v, w
+    assert float(equal._loss(pred, batch["fields"], fluid, speed)) > 0.5
+    assert float(only_k._loss(pred, batch["fields"], fluid, speed)) == pytest.approx(0.0, abs=1e-9)
+    for bad in ([1, 1, 1], [1, 1, 1, -1], [0, 0, 0, 0]):
+        with pytest.raises(ValueError, match="loss_weights must be 4 numbers >= 0"):
+            SurrogateModule(dm.stats.as_dict(), dm.dx, width=4, depth=3, emb_dim=8, loss_weights=bad)
+
+
+def test_the_relative_loss_is_the_squared_per_channel_nl2(shard_dir):
+    from windplan.model.metrics import normalised_l2
+
+    dm = ShardDataModule(shard_dir, multiple=4)
+    dm.setup("fit")
+    module = SurrogateModule(dm.stats.as_dict(), dm.dx, width=4, depth=3, emb_dim=8, loss="relative")
+    batch = next(iter(dm.train_dataloader()))
+    speed, fluid, fields = batch["speed"], batch["fluid"], batch["fields"]
+    exact = module.normalise(fields, speed)
+    assert float(module._loss(exact, fields, fluid, speed)) == pytest.approx(0.0, abs=1e-6)
+    # a prediction 10 % too large everywhere: every channel's nl2 is 0.1, so the loss is about 0.1^2
+    scaled = module.normalise(fields * 1.1, speed)
+    nl2 = torch.stack([normalised_l2(module.denormalise(scaled, speed), fields, fluid, [c])[0] for c in range(4)], 1)
+    assert torch.allclose(nl2, torch.full_like(nl2, 0.1), atol=2e-3)
+    assert float(module._loss(scaled, fields, fluid, speed)) == pytest.approx(0.01, rel=0.05)
+    with pytest.raises(ValueError, match="unknown loss 'huber'"):
+        SurrogateModule(dm.stats.as_dict(), dm.dx, width=4, depth=3, emb_dim=8, loss="huber")

@@ -1,5 +1,5 @@
-import itertools
 import json
+from itertools import pairwise
 
 import numpy as np
 import pytest
@@ -54,7 +54,7 @@ def test_shortcut_never_crosses_buildings_and_bounds_cost(tower_scene, make_fiel
             np.testing.assert_array_equal(wp[-1], res.points[-1])
             kw = {"dx": dx, "origin": tuple(origin)}
             assert polyline_cost(cost, wp, **kw) <= (1 + tol) * polyline_cost(cost, res.points, **kw) + 1e-9
-            for a, b in itertools.pairwise(wp):
+            for a, b in pairwise(wp):
                 pts = dense_samples(a, b, dx / 50)
                 idx = np.floor((pts - origin) / dx).astype(int)
                 assert not occ[tuple(idx.T)].any(), "a shortcut enters a building"

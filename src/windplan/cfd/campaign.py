@@ -5,12 +5,14 @@ index)``, so a campaign planned twice is the same campaign, and adding geometrie
 samples never changes the ones already planned. A campaign directory holds:
 
 * ``shard-*.h5``: accepted samples (:mod:`windplan.cfd.shards`), written atomically a few at a time;
-* ``rejected.jsonl``: one JSON line per unstable run (sample id, reason, diagnostics).
+* ``rejected.jsonl``: one JSON line per physically unstable run (sample id, reason, diagnostics).
 
 Resume reads both and skips every sample already in a shard or already rejected, so a
 killed campaign restarted with the same arguments does no finished work twice and never
 writes a sample twice. Samples computed but not yet flushed to a shard when the process
-dies are recomputed (Ctrl-C flushes them first). Parallel jobs split the plan with
+dies are recomputed (Ctrl-C and engine failures flush them first). An engine failure
+(:class:`~windplan.cfd.errors.EngineFailure`) stops the campaign and is never a rejection:
+the sample runs again on the next resume. Parallel jobs split the plan with
 ``part``/``parts`` (sample ``i`` belongs to part ``i % parts``), so they never overlap.
 """
 
@@ -18,9 +20,12 @@ from __future__ import annotations
 
 import json
 import logging
+import signal
+import threading
 import time
 import zlib
-from collections.abc import Callable, Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
+from contextlib import contextmanager
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -52,7 +57,7 @@ class SampleSpec:
 
 def plan_samples(
     geometry_ids: Sequence[str],
-    per_geometry: int,
+    per_geometry: int | Mapping[str, int],
     seed: int,
     speed_range: tuple[float, float] = (0.0, 6.5),
     fixed_direction: Mapping[str, float] | None = None,
@@ -64,7 +69,7 @@ def plan_samples(
     geometry_ids
         Unique geometry names (characters ``[A-Za-z0-9_.@,+=-]``; they become HDF5 group names).
     per_geometry
-        Samples per geometry.
+        Samples per geometry: one number for all, or geometry id -> number.
     seed
         Campaign seed; each sample's draws come from ``(seed, crc32(geometry_id), index)``.
     speed_range
@@ -73,8 +78,10 @@ def plan_samples(
         Geometry id -> wind direction [deg] for geometries whose wind cannot turn (a wind
         tunnel blows from 270); others draw directions uniformly in [0, 360).
     """
-    if per_geometry < 1:
-        raise CfdError(f"per_geometry must be >= 1, got {per_geometry}")
+    counts = {gid: per_geometry.get(gid) if isinstance(per_geometry, Mapping) else per_geometry for gid in geometry_ids}
+    for gid, n in counts.items():
+        if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+            raise CfdError(f"per_geometry must be an integer >= 1, got {n!r} for {gid!r}")
     lo, hi = (float(v) for v in speed_range)
     if not (np.isfinite(lo) and np.isfinite(hi)) or lo < 0 or hi < lo:
         raise CfdError(f"speed_range must satisfy 0 <= lo <= hi, got {speed_range}")
@@ -85,7 +92,7 @@ def plan_samples(
     for gid in geometry_ids:
         if not gid or any(not (c.isalnum() or c in "_.@,+=-") for c in gid):
             raise CfdError(f"geometry id {gid!r} may hold only letters, digits and _.@,+=-")
-        for k in range(per_geometry):
+        for k in range(counts[gid]):
             rng = np.random.default_rng([seed, zlib.crc32(gid.encode()), k])
             speed = round(float(rng.uniform(lo, hi)), 3)
             direction = round(float(rng.uniform(0.0, 360.0)), 2)
@@ -178,7 +185,7 @@ def run_campaign(
     scene_for
         Geometry id -> world-frame :class:`Scene` (called once per geometry in a row).
     solver
-        A CFD engine (:func:`windplan.cfd.solver.make_solver`).
+        A CFD engine (:func:`windplan.cfd.engines.make_solver`).
     schedule
         Time-step schedule of every run.
     out_dir
@@ -213,31 +220,54 @@ def run_campaign(
             buffer.clear()
 
     scene_cache: dict[str, Scene] = {}
-    try:
-        for spec in _progress(todo, progress):
-            if spec.geometry_id not in scene_cache:
-                scene_cache.clear()
-                scene_cache[spec.geometry_id] = scene_for(spec.geometry_id)
-            scene = scene_cache[spec.geometry_id]
-            inflow = Inflow(speed=spec.speed, wind_from_deg=spec.wind_from_deg, **dict(inflow_options or {}))
-            result = solver.solve(scene, inflow, schedule, seed=spec.seed)
-            diag = result.diagnostics
-            if not result.stable:
-                summary.rejected += 1
-                summary.rejections[spec.sample_id] = diag.reason
-                log.warning("rejected %s: %s", spec.sample_id, diag.reason)
-                with open(out / REJECTED_LOG, "a") as fh:
-                    fh.write(json.dumps({"sample_id": spec.sample_id, "reason": diag.reason,
-                                         "spec": asdict(spec), "diagnostics": diag.as_dict()}, default=str) + "\n")
-                continue
-            buffer.append(sample_from_result(spec.sample_id, spec.geometry_id, result, spec.seed, engine_version))
-            summary.accepted += 1
-            if len(buffer) >= shard_size:
-                flush()
-    except KeyboardInterrupt:
-        log.warning("interrupted: writing the %d finished samples before stopping", len(buffer))
-        flush()
-        raise
+    with _terminate_as_interrupt():
+        try:
+            for spec in _progress(todo, progress):
+                if spec.geometry_id not in scene_cache:
+                    scene_cache.clear()
+                    scene_cache[spec.geometry_id] = scene_for(spec.geometry_id)
+                scene = scene_cache[spec.geometry_id]
+                inflow = Inflow(speed=spec.speed, wind_from_deg=spec.wind_from_deg, **dict(inflow_options or {}))
+                result = solver.solve(scene, inflow, schedule, seed=spec.seed)
+                diag = result.diagnostics
+                if not result.stable:
+                    summary.rejected += 1
+                    summary.rejections[spec.sample_id] = diag.reason
+                    log.warning("rejected %s: %s", spec.sample_id, diag.reason)
+                    with open(out / REJECTED_LOG, "a") as fh:
+                        fh.write(json.dumps({"sample_id": spec.sample_id, "reason": diag.reason,
+                                             "spec": asdict(spec), "diagnostics": diag.as_dict()}, default=str) + "\n")
+                    continue
+                buffer.append(sample_from_result(spec.sample_id, spec.geometry_id, result, spec.seed, engine_version))
+                summary.accepted += 1
+                if len(buffer) >= shard_size:
+                    flush()
+        except BaseException as exc:
+            # Ctrl-C, or an engine failure (EngineFailure: a bug, out of memory): keep what is finished, then
+            # stop loudly. The failed sample is not recorded anywhere, so the next resume runs it again.
+            why = "interrupted" if isinstance(exc, KeyboardInterrupt) else f"stopped by {type(exc).__name__}"
+            log.warning("%s: writing the %d finished samples before stopping", why, len(buffer))
+            flush()
+            raise
     flush()
     summary.wall_time_s = round(time.perf_counter() - t_start, 2)
     return summary
+
+
+@contextmanager
+def _terminate_as_interrupt() -> Iterator[None]:
+    """SIGTERM (what a batch scheduler or ``kill`` sends before killing) acts like Ctrl-C while a campaign
+    runs, so that finished samples are flushed; the previous handler comes back afterwards."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def interrupt(signum: int, frame: Any) -> None:
+        raise KeyboardInterrupt(f"signal {signum}")
+
+    previous = signal.signal(signal.SIGTERM, interrupt)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+

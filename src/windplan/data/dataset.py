@@ -8,9 +8,9 @@ is in physical units; the LightningModule normalises with the statistics it carr
 
 from __future__ import annotations
 
-import math
-
+import json
 import logging
+import math
 import os
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
@@ -21,10 +21,11 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset
 
-from windplan.cfd.shards import ARRAYS, SAMPLE_ATTRS, SCHEMA, SCHEMA_VERSION, ShardError, list_shards, read_group
+from windplan.cfd.shards import ARRAYS, SAMPLE_ATTRS, ShardError, check_header, list_shards, read_group
 from windplan.data.errors import DataError
 from windplan.data.frames import model_frame_sample
 from windplan.data.transforms import fit_grid, mirror_y
+from windplan.geometry.procedural import family_of
 
 log = logging.getLogger(__name__)
 
@@ -41,6 +42,7 @@ class SampleRef:
     dx: float
     grid: tuple[int, int, int]
     origin: tuple[float, float, float]
+    family: str = "unknown"  # the geometry's family (windplan.geometry.procedural.family_of)
 
     @property
     def label(self) -> str:
@@ -55,15 +57,6 @@ class Skipped:
     shard: Path
     sample_id: str | None
     reason: str
-
-
-def _check_shard(f: Any, path: Path) -> None:
-    """Refuse a file that is not a windplan shard of the schema version this code reads."""
-    if f.attrs.get("schema") != SCHEMA or "samples" not in f:
-        raise ShardError(f"{path} is not a windplan CFD shard (schema {f.attrs.get('schema')!r})")
-    version = int(f.attrs.get("schema_version", -1))
-    if version != SCHEMA_VERSION:
-        raise ShardError(f"{path} has schema version {version}; this windplan reads version {SCHEMA_VERSION}")
 
 
 def _ref_of(group: Any, path: Path) -> SampleRef:
@@ -86,10 +79,15 @@ def _ref_of(group: Any, path: Path) -> SampleRef:
     speed = float(attrs["speed"])
     if not np.isfinite(speed) or speed < 0:
         raise ShardError(f"{where}: speed {speed} is not a finite number >= 0")
+    try:
+        family = family_of(json.loads(attrs["geometry_source"]))
+    except (TypeError, ValueError, KeyError, AttributeError):
+        family = "unknown"
     return SampleRef(shard=path, sample_id=sid, geometry_id=str(attrs["geometry_id"]), speed=speed,
                      wind_from_deg=float(attrs["wind_from_deg"]), dx=float(attrs["dx"]),
                      grid=tuple(int(n) for n in grid),  # type: ignore[arg-type]
-                     origin=tuple(float(v) for v in np.asarray(attrs["origin"]).ravel()))  # type: ignore[arg-type]
+                     origin=tuple(float(v) for v in np.asarray(attrs["origin"]).ravel()),  # type: ignore[arg-type]
+                     family=family)
 
 
 def index_shards(directory: str | os.PathLike[str], check_finite: bool = True, dx: float | None = None) -> tuple[list[SampleRef], list[Skipped]]:
@@ -125,7 +123,7 @@ def index_shards(directory: str | os.PathLike[str], check_finite: bool = True, d
             continue
         with f:
             try:
-                _check_shard(f, path)
+                check_header(f, path)
             except ShardError as exc:
                 skipped.append(Skipped(path, None, str(exc)))
                 log.warning("skipping shard %s: %s", path, exc)

@@ -17,6 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
+from windplan.conventions import cell_index
+from windplan.errors import plural
 from windplan.flight.log import FlightLog
 from windplan.flight.score import cumulative
 from windplan.planning import Plan
@@ -44,9 +46,9 @@ def plot_flights(challenge: np.ndarray, occupancy: np.ndarray, dx: float, origin
     plt = pyplot()
     out = Path(out_dir)
     origin = np.asarray(origin, float)
-    nx, ny, nz = challenge.shape
+    nx, ny, _nz = challenge.shape
     z_mean = float(np.mean([log.target[:, 2].mean() for _, logs in flights.values() for log in logs]))
-    k = int(np.clip(np.floor((z_mean - origin[2]) / dx), 0, nz - 1))
+    k = int(cell_index((origin[0], origin[1], z_mean), origin, dx, challenge.shape)[2])
     extent = (origin[0], origin[0] + nx * dx, origin[1], origin[1] + ny * dx)
     field = np.where(np.isfinite(challenge[:, :, k]), challenge[:, :, k], np.nan)
     fig, ax = plt.subplots(figsize=(9, 9 * ny / nx + 1.2), constrained_layout=True)
@@ -64,7 +66,7 @@ def plot_flights(challenge: np.ndarray, occupancy: np.ndarray, dx: float, origin
         _, pos = plan.reference.sample(0.02)
         ax.plot(pos[:, 0], pos[:, 1], color="w", lw=2.5, ls="-")
         ax.plot(pos[:, 0], pos[:, 1], color=colour, lw=1.5, ls="--", label=f"{source}: target")
-        ax.plot([], [], color=colour, lw=6, alpha=0.35, label=f"{source}: flown, {len(logs)} trials (band: their extent)")
+        ax.plot([], [], color=colour, lw=6, alpha=0.35, label=f"{source}: flown, {plural(len(logs), 'trial')} (band: their extent)")
         for log in logs:
             ax.plot(log.position[:, 0], log.position[:, 1], color=colour, lw=0.8, alpha=0.9)
             for ev in log.events_of("contact"):

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from windplan.errors import plain
 from windplan.flight.errors import FlightError
 from windplan.geometry.scene import Box
 from windplan.planning import Plan
@@ -61,5 +62,5 @@ class Geofence:
             if excess.max() > 0:
                 i = int(np.argmax(excess))
                 raise FlightError(
-                    f"{what} the geofence lo={self.box.lo} hi={self.box.hi} by {excess[i]:.3f} m "
-                    f"at t={t[i]:.2f} s, position {tuple(np.round(pos[i], 3))}; refusing to fly")
+                    f"{what} the geofence {self.box} by {excess[i]:.3f} m "
+                    f"at t={t[i]:.2f} s, position {plain(np.round(pos[i], 3))}; refusing to fly")

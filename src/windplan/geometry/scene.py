@@ -12,18 +12,9 @@ from typing import Any
 
 import numpy as np
 
-from windplan.geometry.errors import GeometryError, GeometryWarning
-
-
-def check_positive(name: str, value: float) -> float:
-    """Return ``value`` as a float if it is a finite number > 0, else raise :class:`GeometryError`."""
-    try:
-        number = float(value)
-    except (TypeError, ValueError):
-        raise GeometryError(f"{name} must be a positive number of metres, got {value!r}") from None
-    if not math.isfinite(number) or number <= 0.0:
-        raise GeometryError(f"{name} must be a positive finite number, got {value!r}")
-    return number
+from windplan.conventions import cell_index
+from windplan.errors import plain
+from windplan.geometry.errors import GeometryError, GeometryWarning, check_positive
 
 
 def check_shape(shape: Any) -> tuple[int, int, int]:
@@ -74,6 +65,10 @@ class Box:
 
     def as_dict(self) -> dict[str, list[float]]:
         return {"lo": list(self.lo), "hi": list(self.hi)}
+
+    def __str__(self) -> str:
+        """``lo=(0.5, 0.5, 0.3) hi=(3.5, 2.5, 2.6)``: the bounds [m] as messages show them."""
+        return f"lo={plain(self.lo)} hi={plain(self.hi)}"
 
 
 @dataclass(frozen=True, eq=False)
@@ -155,9 +150,8 @@ class Scene:
         if p.shape != (3,) or not np.all(np.isfinite(p)):
             raise GeometryError(f"a point needs three finite coordinates [m], got {point!r}")
         if not self.bounds.contains(p):
-            raise GeometryError(f"point {tuple(p)} lies outside the domain {self.bounds.as_dict()}")
-        idx = np.floor((p - np.asarray(self.origin)) / self.dx).astype(int)
-        idx = np.minimum(idx, np.asarray(self.shape) - 1)  # a point on the upper face
+            raise GeometryError(f"point {plain(p)} lies outside the domain {self.bounds}")
+        idx = cell_index(p, self.origin, self.dx, self.shape)
         return int(idx[0]), int(idx[1]), int(idx[2])
 
     # --- derived fields ------------------------------------------------------------------
@@ -206,7 +200,7 @@ def grid_shape(extent: tuple[float, float, float], dx: float) -> tuple[int, int,
     """Number of cells covering ``extent`` [m] at spacing ``dx`` [m] (rounded to whole cells)."""
     dx = check_positive("dx", dx)
     sizes = [check_positive(f"domain size along {a}", e) for a, e in zip("xyz", extent)]
-    shape = tuple(max(1, int(round(s / dx))) for s in sizes)
+    shape = tuple(max(1, round(float(s) / dx)) for s in sizes)
     return shape  # type: ignore[return-value]
 
 

@@ -29,10 +29,10 @@ from shapely import affinity
 from shapely.geometry import box
 from shapely.geometry.base import BaseGeometry
 
-from windplan.geometry.errors import GeometryError, GeometryWarning
+from windplan.geometry.errors import GeometryError, GeometryWarning, check_positive
 from windplan.geometry.osm import HEIGHT_SOURCES, Building, LoadReport, load_buildings
 from windplan.geometry.rotation import flow_angle_deg
-from windplan.geometry.scene import Scene, check_positive, check_shape, extrude
+from windplan.geometry.scene import Scene, check_shape, extrude
 
 Extent = tuple[float, float, float, float]
 
@@ -332,7 +332,7 @@ def list_tiles(
         return []
 
     def centres(lo: float, hi: float) -> np.ndarray:
-        n = int(math.floor((hi - lo - footprint) / step + 1e-9)) + 1
+        n = math.floor((hi - lo - footprint) / step + 1e-9) + 1
         used = (n - 1) * step + footprint
         # Centre the grid of candidates so the unused margin is shared by both sides.
         return lo + (hi - lo - used) / 2 + half + step * np.arange(n)

@@ -1,7 +1,8 @@
-"""Scene specifications (the ``scenario`` config group) to :class:`~windplan.geometry.Scene`.
+"""The ``scenario`` config group for every task: its scene, corridor and CFD flow.
 
-One place turns a scenario config into a scene, so every task (pictures, CFD, planning,
-flight) builds the same geometry from the same config.
+One place turns a scenario config into a :class:`~windplan.geometry.Scene` (and reads the
+flow shard computed for it), so every task (``scene.py``, ``simulate.py``, ``plan.py``,
+``fly.py``) builds the same geometry from the same config.
 """
 
 from __future__ import annotations
@@ -22,6 +23,17 @@ def corridor_of(spec: Mapping[str, Any]) -> Box | None:
     return None if box is None else Box(tuple(box["lo"]), tuple(box["hi"]))
 
 
+def scenario_option(cfg: Any) -> str:
+    """What to write after ``scenario=`` to get the scenario of ``cfg`` back: Hydra's choice of the config
+    group when running under Hydra (``helsinki``), else the scenario's name."""
+    try:
+        from hydra.core.hydra_config import HydraConfig
+
+        return str(HydraConfig.get().runtime.choices["scenario"])
+    except (ValueError, KeyError):  # not under @hydra.main (e.g. a composed config), or no scenario group
+        return str(cfg.scenario.name)
+
+
 def osm_load_options(spec: Mapping[str, Any]) -> dict[str, Any]:
     """The :func:`~windplan.geometry.osm.load_buildings` options of an OSM scenario or campaign spec."""
     return {"storey_height": spec.get("storey_height", 3.0), "default_height": spec.get("default_height", 9.0),
@@ -29,7 +41,7 @@ def osm_load_options(spec: Mapping[str, Any]) -> dict[str, Any]:
 
 
 def build_scene(spec: Mapping[str, Any], wind_from_deg: float | None = None) -> Scene:
-    """Build the scene a scenario config describes (``kind``: windtunnel, osm or mesh).
+    """Build the scene a scenario config describes (``kind``: windtunnel, procedural, osm or mesh).
 
     With ``wind_from_deg`` None the scene is in the world frame; otherwise in the model frame
     of that wind: map tiles rotate their polygons before rasterising (exact), other scenes
@@ -47,6 +59,10 @@ def build_scene(spec: Mapping[str, Any], wind_from_deg: float | None = None) -> 
         from windplan.geometry.windtunnel import named_scene
 
         scene = named_scene(spec["name"], dx=spec["dx"])
+    elif kind == "procedural":
+        from windplan.geometry.procedural import procedural_scene
+
+        scene = procedural_scene(spec["family"], spec["seed"], spec.get("scale", "tunnel"), name=spec.get("name"))
     elif kind == "mesh":
         from windplan.geometry.mesh import scene_from_mesh
 
@@ -54,7 +70,7 @@ def build_scene(spec: Mapping[str, Any], wind_from_deg: float | None = None) -> 
                                 padding=spec.get("padding", 0.0), repair=spec.get("repair", True),
                                 name=spec.get("name"))
     else:
-        raise GeometryError(f"unknown scenario kind {kind!r}; use windtunnel, osm or mesh")
+        raise GeometryError(f"unknown scenario kind {kind!r}; use windtunnel, procedural, osm or mesh")
     return scene if wind_from_deg is None else to_model_frame(scene, wind_from_deg)
 
 
