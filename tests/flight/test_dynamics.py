@@ -82,3 +82,14 @@ def test_an_unknown_engine_or_motor_noise_is_refused(scenario1_flow):
                    engine="jax")
     with pytest.raises(ValueError, match="no motor noise"):
         CompiledMultirotor(dict(quad_params, motor_noise_std=1.0))
+
+
+def test_a_fail_safe_in_the_compiled_engine_flies_as_rotorpy_does(scenario1_flow, short_plan):
+    """A lost tracking stops the compiled loop; the flight is then flown step by step, as rotorpy's engine does."""
+    kw = {"settle_s": 0.2, "tracking_lost_at_s": 0.4, "landing_speed_m_s": 1.0}
+    flow = (scenario1_flow.fields, scenario1_flow.occupancy, scenario1_flow.dx, scenario1_flow.origin)
+    a = SimBackend(*flow, **kw).fly(short_plan, seed=2)
+    b = SimBackend(*flow, engine="compiled", **kw).fly(short_plan, seed=2)
+    assert [e["kind"] for e in b.events] == ["tracking_lost", "landing", "landed"] and not b.completed
+    np.testing.assert_allclose(b.position, a.position, atol=1e-9)
+    assert [(e["kind"], e["t"]) for e in b.events] == [(e["kind"], e["t"]) for e in a.events]

@@ -93,10 +93,11 @@ def test_same_seed_same_flight_other_seed_other_gusts(scenario1_flow, short_plan
     assert np.abs(a.position - c.position).max() > 1e-6
 
 
-def test_a_touch_of_the_tower_is_one_contact(scenario1_flow, short_plan):
+@pytest.mark.parametrize("engine", ["rotorpy", "compiled"])
+def test_a_touch_of_the_tower_is_one_contact(scenario1_flow, short_plan, engine):
     # the hop's centre passes 0.33-0.43 m from the tower: a 0.41 m disc starts clear and touches from t ~ 0.4 s
     # to the end (500 Hz steps in contact, one touch)
-    log = _backend(scenario1_flow, still=True, settle_s=0.2, vehicle_radius_m=0.41).fly(short_plan, seed=0)
+    log = _backend(scenario1_flow, still=True, settle_s=0.2, vehicle_radius_m=0.41, engine=engine).fly(short_plan, seed=0)
     assert log.contacts == 1
     (event,) = log.events_of("contact")
     assert event["detail"] == "building" and 0.2 < event["t"] < 0.7

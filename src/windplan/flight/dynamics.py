@@ -15,7 +15,11 @@ on a shared machine. This module transcribes the two into numba-compiled functio
   adaptive Dormand-Prince loop with its default tolerances (rtol 1e-3, atol 1e-6), safety
   factor and step-size rules, its Butcher tableau read from scipy itself; then the
   quaternion renormalisation and rotor-speed clip of ``Multirotor.step``;
-* :func:`se3_motor_speeds`: ``SE3Control.update``'s motor speeds.
+* :func:`se3_motor_speeds`: ``SE3Control.update``'s motor speeds;
+* :func:`fly_nominal`: the simulator's whole step loop (wind with its OU gusts, the position
+  integral, controller, dynamics) for a flight without fail-safe, in one compiled call. It
+  stops at the first fail-safe (geofence, lost tracking) or divergence and says so; the
+  simulator then flies that flight step by step in Python, where the fail-safes live.
 
 :class:`CompiledMultirotor` and :class:`CompiledSE3Control` take rotorpy's own parameter
 dictionary and controller and offer the methods the simulator calls (``step``,
@@ -31,6 +35,9 @@ from typing import Any
 
 import numpy as np
 from numba import njit
+
+from windplan.challenge.turbulence import eddy_time_scale, mixing_length
+from windplan.geometry.interpolate import _trilinear
 
 #: scipy's RK45 step-size rules (``scipy.integrate._ivp.rk``).
 _SAFETY = 0.9
@@ -212,6 +219,81 @@ def se3_motor_speeds(x: np.ndarray, v: np.ndarray, q: np.ndarray, w: np.ndarray,
     tm = np.array([u1, u2[0], u2[1], u2[2]])
     speeds = (tm_to_f @ tm) / k_eta
     return np.sign(speeds) * np.sqrt(np.abs(speeds))
+
+
+#: :func:`fly_nominal` outcomes.
+NOMINAL_COMPLETED = 0
+NOMINAL_FAILSAFE = 1
+NOMINAL_DIVERGED = 2
+
+
+@njit(cache=True)
+def fly_nominal(s0: np.ndarray, integral0: np.ndarray, ref: np.ndarray, n_settle: int, dt: float,
+                ki: np.ndarray, bound: np.ndarray, gains: np.ndarray, mass: float, g: float, k_eta: float,
+                inertia: np.ndarray, tm_to_f: np.ndarray, p: np.ndarray, geometry: np.ndarray,
+                directions: np.ndarray, inv_inertia: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarray,
+                e: np.ndarray, grid: np.ndarray, origin: np.ndarray, gdx: float, turbulence: bool,
+                fixed_length: float, cap: float, normals: np.ndarray, fence_lo: np.ndarray, fence_hi: np.ndarray,
+                lost_step: int) -> tuple[np.ndarray, int, int]:
+    """The simulator's loop (:meth:`windplan.flight.sim.SimBackend.fly`) without fail-safes, compiled.
+
+    ``ref`` is ``(n, 3, 3)``: position, velocity and acceleration set-points of every step
+    (settle included; ``n - 1 - n_settle`` trajectory steps); ``normals`` ``(n, 3)`` the wind's
+    standard normal draws in the order :class:`~windplan.flight.wind.CfdWind` makes them; the
+    wind ``grid`` is ``(nx, ny, nz, 5)`` u, v, w, k, building distance; ``fixed_length <= 0``
+    uses the mixing length capped at ``cap``; ``lost_step`` is the step whose time reaches an
+    injected loss of tracking (-1: none).
+
+    Returns ``(records, steps, outcome)``: ``records`` ``(steps, 13)`` x, v, q, w at each step's
+    start, and :data:`NOMINAL_COMPLETED`, :data:`NOMINAL_FAILSAFE` (a fail-safe would trigger at
+    the last record) or :data:`NOMINAL_DIVERGED`.
+    """
+    n = ref.shape[0]
+    rec = np.empty((n, 13))
+    y = s0.copy()
+    integral = integral0.copy()
+    z = np.zeros(3)
+    t_prev = 0.0
+    point = np.empty((1, 3))
+    for i in range(n):
+        t = (i - n_settle) * dt
+        x = y[0:3]
+        point[0] = x
+        row = _trilinear(grid, point, origin, gdx)[0]
+        wind = row[0:3].copy()
+        if turbulence:
+            if i == 0:
+                z = normals[0].copy()
+            else:
+                step = t - t_prev
+                if step > 0:
+                    speed = np.sqrt(row[0] ** 2 + row[1] ** 2 + row[2] ** 2)
+                    length = fixed_length if fixed_length > 0 else mixing_length(x[2] - origin[2], row[4], gdx, cap)
+                    decay = np.exp(-step / eddy_time_scale(length, speed, row[3]))
+                    z = decay * z + np.sqrt(1.0 - decay * decay) * normals[i]
+            t_prev = t
+            wind = wind + np.sqrt(2.0 * row[3] / 3.0) * z
+        y[13:16] = wind
+        rec[i, 0:6] = y[0:6]
+        rec[i, 6:13] = y[6:13]
+        if i == n - 1:
+            return rec, n, NOMINAL_COMPLETED
+        if i == lost_step:
+            return rec[: i + 1], i + 1, NOMINAL_FAILSAFE
+        for ax in range(3):
+            if x[ax] < fence_lo[ax] or x[ax] > fence_hi[ax]:
+                return rec[: i + 1], i + 1, NOMINAL_FAILSAFE
+        for ax in range(3):
+            integral[ax] = min(max(integral[ax] + (x[ax] - ref[i, 0, ax]) * dt, -bound[ax]), bound[ax])
+        target = ref[i].copy()
+        target[2] = ref[i, 2] - ki * integral
+        cmd = se3_motor_speeds(x, y[3:6], y[6:10], y[10:13], target, 0.0, 0.0, gains, mass, g, k_eta, inertia,
+                               tm_to_f)
+        cmd = np.minimum(np.maximum(cmd, p[12]), p[13])
+        y = rk45_step(y, cmd, dt, p, geometry, directions, inertia, inv_inertia, a, b, c, e)
+        if not (np.all(np.isfinite(y[0:3])) and np.sqrt(y[3] ** 2 + y[4] ** 2 + y[5] ** 2) < 100.0):
+            return rec[: i + 1], i + 1, NOMINAL_DIVERGED
+    return rec, n, NOMINAL_COMPLETED
 
 
 def pack_parameters(params: dict[str, Any]) -> np.ndarray:

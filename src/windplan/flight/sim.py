@@ -195,8 +195,11 @@ class ContactMonitor:
 
     def update(self, t: float, position: np.ndarray, rotation: np.ndarray, *, floor: bool = True) -> list[dict[str, Any]]:
         """``contact`` events of the touches that begin at this state (``floor=False`` ignores the floor)."""
+        return self._transition(t, position, self.clearances(position, rotation), floor)
+
+    def _transition(self, t: float, position: np.ndarray, clearances: dict[str, float], floor: bool) -> list[dict[str, Any]]:
         events = []
-        for what, clearance in self.clearances(position, rotation).items():
+        for what, clearance in clearances.items():
             if what == "floor" and not floor:
                 continue
             if not self.touching[what] and clearance < 0:
@@ -204,6 +207,18 @@ class ContactMonitor:
                 events.append({"t": float(t), "kind": "contact", "detail": what, "position": np.asarray(position, float).tolist()})
             elif self.touching[what] and clearance > CONTACT_RELEASE_M:
                 self.touching[what] = False
+        return events
+
+    def replay(self, t: np.ndarray, positions: np.ndarray, rotations: np.ndarray) -> list[dict[str, Any]]:
+        """The events :meth:`update` gives for states ``(n, 3)`` positions and ``(n, 3, 3)`` rotations at
+        times ``t`` ``(n,)`` one after the other, with the clearances computed in one vectorised pass."""
+        pts = positions[:, None, :] + np.einsum("kj,nij->nki", self.body_points, rotations)  # (n, points, 3)
+        building = self.checker.distance(pts.reshape(-1, 3)).reshape(len(t), -1).min(axis=1)
+        floor = pts[:, :, 2].min(axis=1) - self.floor
+        events = []
+        for i in range(len(t)):
+            events += self._transition(t[i], positions[i], {"building": float(building[i]), "floor": float(floor[i])},
+                                       True)
         return events
 
 
@@ -360,6 +375,33 @@ class SimBackend:
         return {"x": p0 - np.array([0.0, 0.0, dz]), "x_dot": np.array([0.0, 0.0, -vz]),
                 "x_ddot": np.array([0.0, 0.0, -az]), "x_dddot": np.zeros(3), "x_ddddot": np.zeros(3)}
 
+    def _fly_nominal(self, vehicle: Any, state: dict[str, np.ndarray], control: IntegralSE3Control, ref: np.ndarray,
+                     n_settle: int, dt: float, fence: Geofence, seed: int) -> tuple[np.ndarray, np.ndarray] | None:
+        """The whole flight in one compiled call (:func:`windplan.flight.dynamics.fly_nominal`): step times
+        and records ``(n, 13)``, or None when a fail-safe or a divergence stops it."""
+        from windplan.flight.dynamics import NOMINAL_COMPLETED, fly_nominal
+
+        n = len(ref)
+        t = (np.arange(n) - n_settle) * dt
+        lost = -1
+        if self.tracking_lost_at_s is not None:
+            hit = np.flatnonzero(t >= self.tracking_lost_at_s - 1e-12)
+            lost = int(hit[0]) if hit.size else -1
+        wind = self.wind
+        normals = np.random.default_rng(int(seed)).standard_normal((n, 3))  # CfdWind's draws, in its order
+        s0 = np.concatenate([state["x"], state["v"], state["q"], state["w"], np.zeros(3), state["rotor_speeds"]])
+        se3 = control.controller
+        records, steps, outcome = fly_nominal(
+            s0.astype(np.float64), control.integral.astype(np.float64), np.ascontiguousarray(ref), int(n_settle),
+            float(dt), control.ki, control._bound, se3._gains, se3._mass, se3._g, se3._k_eta, se3._inertia,
+            se3._tm_to_f, vehicle._p, vehicle._geometry, vehicle._directions, vehicle._inv_inertia,
+            *vehicle._tableau, wind._grid, wind.origin, wind.dx, wind.turbulence,
+            -1.0 if wind.length_scale_m is None else wind.length_scale_m, wind.max_length_scale_m, normals,
+            np.asarray(fence.box.lo, float), np.asarray(fence.box.hi, float), lost)
+        if outcome != NOMINAL_COMPLETED:
+            return None
+        return t[:steps], records
+
     def _failsafe_reason(self, t: float, x: np.ndarray, fence: Geofence) -> tuple[str, str] | None:
         """Event kind and detail of a fail-safe that triggers at time ``t`` and position ``x``, or None."""
         if self.tracking_lost_at_s is not None and t >= self.tracking_lost_at_s - 1e-12:
@@ -408,7 +450,14 @@ class SimBackend:
         completed = False
         wall0 = time.perf_counter()
         k = -n_settle
-        while True:
+        if self.engine == "compiled":
+            nominal = self._fly_nominal(vehicle, state, control, np.stack(ref[:3], axis=1), n_settle, dt, fence, seed)
+            if nominal is not None:  # else a fail-safe triggers: fly it step by step below, where they live
+                rec_t, rec = nominal
+                rots = np.stack([rotation_matrix(q) for q in rec[:, 6:10]])
+                events = contacts.replay(rec_t, rec[:, 0:3], rots)
+                completed = True
+        while not completed:
             t = k * dt
             x = state["x"]
             rot = rotation_matrix(np.asarray(state["q"], dtype=np.float64))
