@@ -12,14 +12,21 @@ defaults:
 
 source: null            # surrogate | cfd | naive; null = surrogate and naive (the shipped default)
 compare: false          # all three sources
-start: ${scenario.start}
+start: ${scenario.start}   # [x, y, z] m: the scene's metres, tile-local for city scenarios (see conf/scenario/helsinki.yaml)
 goal: ${scenario.goal}
+start_lonlat: null        # city scenarios: [lon, lat, alt] (WGS 84 degrees, metres above the ground) instead of start
+goal_lonlat: null
 speed: ${scenario.speed}                  # [m/s]
 wind_from_deg: ${scenario.wind_from_deg}  # [deg], meteorological
-checkpoint: ${paths.data_dir}/models/surrogate_cpu_small.pt   # see the model card in README.md
+checkpoint: ${scenario.checkpoint}        # the scenario's surrogate (its spacing); checkpoint=<file> overrides
 # The CFD wind of the scene (a flow shard from simulate.py); plans are judged on it when present.
 cfd_flow: ${paths.data_dir}/flows/${scenario.name}.h5
 judge_on_cfd: true
+# Map tiles only: plan_<source>.geojson, .plan (QGroundControl) and .waypoints (QGC WPL 110).
+export:
+  firmware: px4           # px4 | ardupilot: the .plan file's firmwareType
+  land: false             # end the mission with a landing at the goal (default: hover there)
+  ground_altitude_m: null # the ground's height [m] (ellipsoidal for GeoJSON, AMSL for home); null: heights above ground
 
 hydra:
   run:

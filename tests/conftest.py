@@ -9,6 +9,8 @@ import matplotlib
 import numpy as np
 import pytest
 
+from windplan.data.synthetic import write_synthetic_dataset
+
 matplotlib.use("Agg")
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
@@ -22,3 +24,33 @@ def two_box_occupancy() -> np.ndarray:
     occ[5:9, 4:8, :4] = True
     occ[14:18, 9:13, :7] = True
     return occ
+
+
+@pytest.fixture(scope="session")
+def shard_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """6 geometries x 2 speeds at 16 x 16 x 8 (dx 4 m), winds from 270 and 180, 2 samples per shard."""
+    out = tmp_path_factory.mktemp("shards")
+    write_synthetic_dataset(out, n_geometries=6, speeds=(2.0, 5.0), grid=(16, 16, 8), wind_from_deg=(270.0, 180.0))
+    return out
+
+
+@pytest.fixture(scope="session")
+def trained_checkpoint(shard_dir: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A width-4, depth-3 surrogate at dx 4 m after two real training steps, saved by Lightning."""
+    import lightning as L
+
+    from windplan.data.datamodule import ShardDataModule
+    from windplan.model.module import SurrogateModule
+
+    L.seed_everything(0)
+    dm = ShardDataModule(shard_dir, multiple=4, val=2 / 12, test=2 / 12)
+    dm.setup("fit")
+    module = SurrogateModule(dm.stats.as_dict(), dm.dx, width=4, depth=3, emb_dim=8, lr=1e-3)
+    out = tmp_path_factory.mktemp("ckpt")
+    trainer = L.Trainer(accelerator="cpu", max_steps=2, limit_val_batches=1, num_sanity_val_steps=0, logger=False,
+                        enable_checkpointing=False, enable_progress_bar=False, enable_model_summary=False,
+                        default_root_dir=out)
+    trainer.fit(module, datamodule=dm)
+    path = out / "model.ckpt"
+    trainer.save_checkpoint(path)
+    return path

@@ -5,6 +5,7 @@ name: scenario1
 dx: 0.125             # [m]: 40 x 24 x 24 cells over the 5 m x 3 m x 3 m domain (see PLANNING_DX)
 wind_from_deg: 270    # the fan array blows along +x
 speed: 5.0            # [m/s], the paper's test speed
+checkpoint: ${paths.data_dir}/models/surrogate_cpu_small.pt   # the 0.125 m wind-tunnel surrogate (model card in README.md)
 # Allowed flight box [m]: 0.5 m clear of the side walls and the fans, 0.3 m above the floor,
 # 0.4 m below the ceiling, and ending 0.85 m behind the lower block.
 corridor:
@@ -19,4 +20,6 @@ inflow:
   z_ref: 1.0            # [m] height where the profile equals `speed`
 proximity_sigma_m: 0.15   # [m] width of the challenge's obstacle-proximity kernel
 clearance_m: 0.1          # [m] vehicle radius with prop guards plus a margin
+v_max: 0.5                # [m/s] a Crazyflie in the tunnel
+a_max: 1.0                # [m/s^2]
 poly4d_error_m: 0.02      # [m] Crazyflie Poly4D pieces within 2 cm of the trajectory

@@ -5,6 +5,7 @@ name: scenario2
 dx: 0.125             # [m]: 40 x 24 x 24 cells (see windtunnel.PLANNING_DX)
 wind_from_deg: 270
 speed: 5.0
+checkpoint: ${paths.data_dir}/models/surrogate_cpu_small.pt   # the 0.125 m wind-tunnel surrogate (model card in README.md)
 # Along the outermost edge of the cylinders: the box holds the outer half of the y = 2.1 m
 # row and the whole y = 2.4 m row, below the cylinder tops, so a path must thread their wakes.
 corridor:
@@ -18,4 +19,6 @@ inflow:
   z_ref: 1.0            # [m] height where the profile equals `speed`
 proximity_sigma_m: 0.15   # [m] width of the challenge's obstacle-proximity kernel
 clearance_m: 0.1          # [m] vehicle radius with prop guards plus a margin
+v_max: 0.5                # [m/s] a Crazyflie in the tunnel
+a_max: 1.0                # [m/s^2]
 poly4d_error_m: 0.02      # [m] Crazyflie Poly4D pieces within 2 cm of the trajectory

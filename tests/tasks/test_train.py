@@ -12,20 +12,11 @@ import pytest
 import yaml
 from hydra import compose, initialize_config_dir
 
-from windplan.data.synthetic import write_synthetic_dataset
 from windplan.model import load_surrogate
 from windplan.tasks.train import run
 
 REPO = Path(__file__).resolve().parents[2]
 CONF_DIR = REPO / "conf"
-
-
-@pytest.fixture(scope="module")
-def shard_dir(tmp_path_factory):
-    """6 geometries x 2 speeds at 16 x 16 x 8, as in tests/data."""
-    out = tmp_path_factory.mktemp("shards")
-    write_synthetic_dataset(out, n_geometries=6, speeds=(2.0, 5.0), grid=(16, 16, 8), wind_from_deg=(270.0, 180.0))
-    return out
 
 
 def _compose(overrides, return_hydra_config=False):
@@ -48,7 +39,8 @@ def test_a_few_real_training_steps_then_eval(shard_dir, tmp_path):
     best = Path(result["best_model_path"])
     assert best == train_dir / "checkpoints" / "best.ckpt" and (train_dir / "checkpoints" / "last.ckpt").is_file()
     assert json.loads((train_dir / "metrics.json").read_text())["val/nl2"] == result["val/nl2"]
-    rows = list(csv.DictReader(open(next(train_dir.glob("csv/version_*/metrics.csv")))))
+    with open(next(train_dir.glob("csv/version_*/metrics.csv"))) as fh:
+        rows = list(csv.DictReader(fh))
     assert any(r.get("val/nl2") for r in rows) and any(r.get("train/loss") for r in rows)
     assert load_surrogate(best, dx=4.0).net.config["width"] == 4
 
@@ -73,7 +65,7 @@ def test_wandb_offline_writes_a_local_run_with_images(shard_dir, tmp_path, monke
 
 def _train_py(args, tmp_path, timeout=240):
     env = dict(os.environ, WANDB_MODE="offline", HYDRA_FULL_ERROR="1", PYTHONWARNINGS="ignore")
-    proc = subprocess.run([sys.executable, str(REPO / "train.py"), *args], cwd=tmp_path, env=env,
+    proc = subprocess.run([sys.executable, str(REPO / "train.py"), *args], check=False, cwd=tmp_path, env=env,
                           capture_output=True, text=True, timeout=timeout)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     return proc

@@ -201,8 +201,8 @@ def cut_tile(
     Returns
     -------
     The scene, in the model frame for ``wind_from_deg``. ``source`` records the file,
-    centre (metres and degrees), footprint, wind, the number of buildings and where their
-    heights came from.
+    centre (metres and degrees), footprint, the data's extent, wind, the number of
+    buildings and where their heights came from.
 
     Raises
     ------
@@ -283,6 +283,7 @@ def cut_tile(
         "centre_xy": [cx, cy],
         "centre_lonlat": [lon, lat],
         "footprint": footprint,
+        "data_extent_xy": [float(v) for v in extent],
         "clipped_to_footprint": bool(clip),
         "wind_from_deg": float(wind_from_deg),
         "n_buildings": len(keep),
@@ -332,7 +333,7 @@ def list_tiles(
         return []
 
     def centres(lo: float, hi: float) -> np.ndarray:
-        n = int(math.floor((hi - lo - footprint) / step + 1e-9)) + 1
+        n = math.floor((hi - lo - footprint) / step + 1e-9) + 1
         used = (n - 1) * step + footprint
         # Centre the grid of candidates so the unused margin is shared by both sides.
         return lo + (hi - lo - used) / 2 + half + step * np.arange(n)
@@ -373,10 +374,13 @@ def load_tile(
     shape: Sequence[int] = PAPER_SHAPE,
     wind_from_deg: float = 270.0,
     name: str | None = None,
+    *,
+    clip: bool = False,
     **load_options: Any,
 ) -> Scene:
     """Load an OSM file and cut one tile: ``centre`` (x, y) [m], or ``centre_lonlat`` (lon, lat) [deg], or the densest tile.
 
+    ``clip`` cuts the buildings at the footprint square (see :func:`cut_tile`);
     ``load_options`` go to :func:`windplan.geometry.osm.load_buildings`
     (``storey_height``, ``default_height``, ``keep_roofs``, ``crs``).
     """
@@ -388,4 +392,4 @@ def load_tile(
         centre = lonlat_to_xy(lon, lat, report.crs)
     if centre is None:
         centre = densest_centre(buildings, footprint, extent=report.extent)
-    return cut_tile(buildings, report.crs, centre, footprint, dx, shape, wind_from_deg, name, report=report)
+    return cut_tile(buildings, report.crs, centre, footprint, dx, shape, wind_from_deg, name, report=report, clip=clip)

@@ -20,15 +20,29 @@ def _outline(ax, lo: Sequence[float], hi: Sequence[float], axes: tuple[int, int]
 
 
 def plot_plans(scene: Scene, corridor: Box | None, plans: Sequence[tuple[str, Plan]], challenge: np.ndarray,
-               challenge_label: str, no_fly: np.ndarray, out_dir: str | Path) -> list[Path]:
+               challenge_label: str, no_fly: np.ndarray, out_dir: str | Path, *,
+               local_origin: tuple[float, float] | None = None, place: str | None = None) -> list[Path]:
     """Write ``plans_top.png``, ``plans_side.png`` and ``no_fly.png`` into ``out_dir``.
 
     ``challenge`` and ``no_fly`` are ``(nx, ny, nz)`` on ``scene``'s grid; buildings (infinite
     challenge) are drawn grey. The top view slices at the corridor floor (or the start's height
     without a corridor), as the paper's figure does; the side view is the plane y = mean of the paths.
+
+    ``local_origin`` (x, y) [m, scene coordinates] is drawn as (0, 0): a map tile's figures
+    are in metres east and north of its centre instead of UTM; ``place`` (e.g. the tile
+    centre's lon / lat) is added to the titles.
     """
     plt = pyplot()
     out = Path(out_dir)
+    if local_origin is not None:
+        shift = np.array([local_origin[0], local_origin[1], 0.0])
+        scene = scene.with_occupancy(scene.occupancy, origin=tuple(np.asarray(scene.origin) - shift))
+        corridor = None if corridor is None else Box(tuple(np.subtract(corridor.lo, shift)),
+                                                     tuple(np.subtract(corridor.hi, shift)))
+        plans = [(source, _shifted(plan, shift)) for source, plan in plans]
+    words = ("x east of the tile centre [m]", "y north of the tile centre [m]", "z above ground [m]") \
+        if local_origin is not None else ("x [m]", "y [m]", "z [m]")
+    where = f"\n{place}" if place else ""
     ox, oy, oz = scene.origin
     ex, ey, ez = scene.extent
     z_floor = corridor.lo[2] if corridor is not None else float(plans[0][1].start[2])
@@ -56,7 +70,7 @@ def plot_plans(scene: Scene, corridor: Box | None, plans: Sequence[tuple[str, Pl
             ax.plot(*plan.waypoints[:, list(axes)].T, "o", color=COLOURS.get(source, "k"), ms=3)
         ax.plot(*plans[0][1].start[list(axes)], "w^", ms=9, label="start")
         ax.plot(*plans[0][1].goal[list(axes)], "w*", ms=12, label="goal")
-        ax.set(xlabel="xyz"[axes[0]] + " [m]", ylabel="xyz"[axes[1]] + " [m]", title=f"{scene.name}: {title}")
+        ax.set(xlabel=words[axes[0]], ylabel=words[axes[1]], title=f"{scene.name}: {title}{where}")
         ax.legend(loc="upper right", fontsize=8)
         fig.savefig(out / name, dpi=110)
         plt.close(fig)
@@ -75,10 +89,23 @@ def plot_plans(scene: Scene, corridor: Box | None, plans: Sequence[tuple[str, Pl
     for source, plan in plans:
         _, pos = plan.trajectory.sample(0.02)
         ax.plot(pos[:, 0], pos[:, 1], color=COLOURS.get(source, "k"), lw=1.5, label=f"{source} plan")
-    ax.set(xlabel="x [m]", ylabel="y [m]",
-           title=f"{scene.name}: no-fly zone (share of the corridor's height that is forbidden)")
+    ax.set(xlabel=words[0], ylabel=words[1],
+           title=f"{scene.name}: no-fly zone (share of the corridor's height that is forbidden){where}")
     ax.legend(loc="upper right", fontsize=8)
     fig.savefig(out / "no_fly.png", dpi=110)
     plt.close(fig)
     paths.append(out / "no_fly.png")
     return paths
+
+
+def _shifted(plan: Plan, shift: np.ndarray) -> Plan:
+    """The plan moved by ``-shift`` [m] (for drawing only: the spline's coefficients are positions)."""
+    from dataclasses import replace
+
+    from scipy.interpolate import BSpline
+
+    sp = plan.trajectory.spline
+    traj = replace(plan.trajectory, spline=BSpline(sp.t, np.asarray(sp.c) - shift, sp.k),
+                   waypoints=plan.trajectory.waypoints - shift)
+    return replace(plan, start=plan.start - shift, goal=plan.goal - shift, waypoints=plan.waypoints - shift,
+                   trajectory=traj, origin=plan.origin - shift)

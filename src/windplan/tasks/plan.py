@@ -36,6 +36,7 @@ from windplan.planning import (
     plan_flight,
     polyline_cost,
 )
+from windplan.tasks import city
 from windplan.tasks.scenes import build_scene, corridor_of, read_flow
 
 log = logging.getLogger(__name__)
@@ -87,11 +88,20 @@ def surrogate_flow(cfg: DictConfig, scene: Scene, speed: float, wind_from_deg: f
     """The surrogate's prediction of the scene's wind, from the checkpoint ``checkpoint``."""
     from windplan.model.inference import SurrogateError, load_surrogate
 
+    if cfg.checkpoint is None:
+        raise PlanTaskError(f"scenario {cfg.scenario.name} names no surrogate checkpoint: pass checkpoint=<file> "
+                            f"(trained at {scene.dx:g} m cells) or plan without wind with source=naive")
     path = Path(cfg.checkpoint)
     if not path.exists():
-        raise PlanTaskError(f"no surrogate checkpoint at {path}; train one with `python train.py` or pass checkpoint=...")
+        raise PlanTaskError(f"no surrogate checkpoint at {path}: train one at {scene.dx:g} m cells with `python train.py "
+                            f"data.data_dir=<shards> data.dx={scene.dx:g}` and pass checkpoint=<run>/checkpoints/best.ckpt, "
+                            f"or plan without wind with source=naive")
     try:
-        return load_surrogate(path).predict(scene, speed, wind_from_deg)
+        surrogate = load_surrogate(path)
+        if not np.isclose(surrogate.dx, scene.dx, rtol=1e-6):
+            raise PlanTaskError(f"the surrogate {path} was trained at {surrogate.dx:g} m cells but scene {scene.name} has "
+                                f"{scene.dx:g} m cells: use a checkpoint trained at {scene.dx:g} m or source=naive")
+        return surrogate.predict(scene, speed, wind_from_deg)
     except SurrogateError as exc:
         raise PlanTaskError(f"the surrogate {path} cannot serve scene {scene.name}: {exc}") from exc
 
@@ -114,12 +124,31 @@ def _endpoint(value: Any, name: str, scene: Scene, corridor: Box | None) -> tupl
     return (float(p[0]), float(p[1]), float(p[2]))
 
 
+def _city_setup(cfg: DictConfig, spec: dict[str, Any], scene: Scene) -> tuple[Box, tuple[float, float, float],
+                                                                              tuple[float, float, float]]:
+    """Corridor, start and goal of a map tile (given in tile-local metres or lon/lat, or the defaults)."""
+    try:
+        frame = city.TileFrame.of(scene)
+        corridor = city.corridor(spec, scene, frame)
+        given = {k: cfg.get(k) for k in ("start", "goal", "start_lonlat", "goal_lonlat")}
+        start, goal, _ = city.endpoints(spec, scene, corridor, float(cfg.planner.clearance_m), given)
+    except city.CityRequestError as exc:
+        raise PlanTaskError(str(exc)) from None
+    return corridor, start, goal
+
+
 def compute(cfg: DictConfig) -> tuple[Scene, Box | None, list[Case], list[dict[str, Any]], Any]:
     """Plan every selected source and judge it on the CFD field; writes nothing."""
     spec = OmegaConf.to_container(cfg.scenario, resolve=True)
     scene = build_scene(spec)
-    corridor = corridor_of(spec)
-    start, goal = _endpoint(cfg.start, "start", scene, corridor), _endpoint(cfg.goal, "goal", scene, corridor)
+    if city.is_city(spec):
+        corridor, start, goal = _city_setup(cfg, spec, scene)
+    else:
+        for name in ("start_lonlat", "goal_lonlat"):
+            if cfg.get(name) is not None:
+                raise PlanTaskError(f"{name} needs a map tile; scene {scene.name} has no CRS: give start / goal in metres")
+        corridor = corridor_of(spec)
+        start, goal = _endpoint(cfg.start, "start", scene, corridor), _endpoint(cfg.goal, "goal", scene, corridor)
     speed, wind_from = float(cfg.speed), float(cfg.wind_from_deg)
     weight_spec = {k: v for k, v in OmegaConf.to_container(cfg.challenge, resolve=True).items() if k != "no_fly_quantile"}
     try:
@@ -147,6 +176,8 @@ def compute(cfg: DictConfig) -> tuple[Scene, Box | None, list[Case], list[dict[s
     # fly.py scores every plan on the CFD field with the informed weights and reads the wind from cfd_flow.
     provenance = {"scenario": scene.name, "speed": speed, "wind_from_deg": wind_from,
                   "informed_weights": informed.as_dict(), "cfd_flow": str(Path(cfg.cfd_flow).resolve())}
+    if city.is_city(spec):
+        provenance |= city.TileFrame.of(scene).as_dict()
     for case in cases:
         try:
             case.plan = plan_flight(case.challenge, scene.occupancy, start, goal, dx=scene.dx, origin=scene.origin,
@@ -178,7 +209,7 @@ def comparison(cases: list[Case], scene: Scene, cfd: np.ndarray | None, informed
     for case in cases:
         plan = case.plan
         assert plan is not None
-        t, pos = plan.trajectory.sample(0.02)
+        _, pos = plan.trajectory.sample(0.02)
         row: dict[str, Any] = {
             "source": case.source,
             "path_length_m": float(np.linalg.norm(np.diff(pos, axis=0), axis=1).sum()),
@@ -213,8 +244,9 @@ def format_table(rows: list[dict[str, Any]]) -> str:
 
 
 def write_outputs(out: Path, scene: Scene, corridor: Box | None, cases: list[Case], rows: list[dict[str, Any]],
-                  nofly: Any) -> None:
-    """Plan files per source, the comparison, the no-fly map and the figures."""
+                  nofly: Any, export: dict[str, Any] | None = None) -> None:
+    """Plan files per source, the comparison, the no-fly map, the figures, and for map tiles the
+    GeoJSON and ground-station missions (``export``: firmware, land, ground_altitude_m)."""
     from windplan.flight.crazyswarm import save_crazyswarm_csv
     from windplan.planning.figures import plot_plans
 
@@ -235,15 +267,18 @@ def write_outputs(out: Path, scene: Scene, corridor: Box | None, cases: list[Cas
     nofly.save(out / "nofly.npz")
     # The background is an informed challenge field when one was planned (the paper's figure).
     shown = next((c for c in cases if c.source != "naive"), cases[0])
-    plot_plans(scene, corridor, [(c.source, c.plan) for c in cases], shown.challenge, f"{shown.source} challenge",
-               nofly.mask, out)
+    plans = [(c.source, c.plan) for c in cases]
+    frame = city.TileFrame.of(scene) if scene.crs is not None and "centre_xy" in scene.source else None
+    plot_plans(scene, corridor, plans, shown.challenge, f"{shown.source} challenge", nofly.mask, out,
+               local_origin=None if frame is None else frame.centre_xy, place=None if frame is None else frame.label())
+    city.export_maps(out, scene, corridor, plans, export or {})
 
 
 def run(cfg: DictConfig) -> list[dict[str, Any]]:
     """Plan, compare, then write everything into ``cfg.paths.output_dir``; returns the comparison rows."""
     scene, corridor, cases, rows, nofly = compute(cfg)
     out = Path(cfg.paths.output_dir)
-    write_outputs(out, scene, corridor, cases, rows, nofly)
+    write_outputs(out, scene, corridor, cases, rows, nofly, OmegaConf.to_container(cfg.export, resolve=True))
     table = format_table(rows)
     print(table)
     (out / "comparison.txt").write_text(table + "\n")

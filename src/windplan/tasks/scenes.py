@@ -42,7 +42,7 @@ def build_scene(spec: Mapping[str, Any], wind_from_deg: float | None = None) -> 
         return load_tile(spec["file"], centre=spec.get("centre"), centre_lonlat=spec.get("centre_lonlat"),
                          footprint=spec["footprint"], dx=spec["dx"], shape=spec["shape"],
                          wind_from_deg=270.0 if wind_from_deg is None else wind_from_deg, name=spec.get("name"),
-                         **osm_load_options(spec))
+                         clip=spec.get("clip", False), **osm_load_options(spec))
     if kind == "windtunnel":
         from windplan.geometry.windtunnel import named_scene
 
