@@ -120,7 +120,7 @@ def test_flows_for_another_scene_or_wind_are_refused(tmp_path, coarse_flow):
 
 def test_plan_script_exits_non_zero_with_the_reason(tmp_path):
     proc = subprocess.run([sys.executable, str(CONF_DIR.parent / "plan.py"), "source=naive", *COARSE,
-                           "start=[1.4,1.8,0.5]", f"hydra.run.dir={tmp_path}"], capture_output=True, text=True,
+                           "start=[1.4,1.8,0.5]", f"hydra.run.dir={tmp_path}"], capture_output=True, text=True, check=False,
                           timeout=300)
     assert proc.returncode == 1 and "inside a building" in proc.stderr
     assert not list(tmp_path.glob("plan_*"))
@@ -131,11 +131,12 @@ def test_naive_plan_over_a_real_osm_tile(tmp_path):
 
     overrides = ["scenario=helsinki", "scenario.dx=8.0", "scenario.shape=[64,64,16]", "scenario.footprint=400.0"]
     scene = build_scene(_compose("plan", [*overrides, "paths.output_dir=unused"]).scenario)
-    x0, y0, _ = scene.origin
-    start, goal = [x0 + 20.0, y0 + 20.0, 30.0], [x0 + 490.0, y0 + 490.0, 30.0]
+    cx, cy = scene.source["centre_xy"]
+    start, goal = [-190.0, -190.0, 30.0], [190.0, 190.0, 30.0]  # tile-local: metres from the tile centre
     rows = run(_compose("plan", [*overrides, "source=naive", f"start={start}", f"goal={goal}",
                                  f"paths.output_dir={tmp_path}", f"cfd_flow={tmp_path / 'none.h5'}"]))
     plan = load_plan(tmp_path / "plan_naive.json")
+    assert np.allclose(plan.start, [cx - 190.0, cy - 190.0, 30.0]) and np.allclose(plan.goal, [cx + 190.0, cy + 190.0, 30.0])
     _, pos = plan.trajectory.sample(0.5)
     assert not scene.occupancy[tuple(np.floor((pos - scene.origin) / scene.dx).astype(int).T)].any()
     assert rows[0]["path_length_m"] >= np.linalg.norm(np.subtract(goal, start))
