@@ -23,7 +23,6 @@ CONF_DIR = REPO / "conf"
 # The city grid at its real 4 m spacing (the checkpoint's), on a 256 m x 256 m x 64 m domain.
 SMALL = ["scenario=helsinki", "scenario.shape=[64,64,16]", "scenario.footprint=200.0", "scenario.auto.ceiling_m=50.0",
          "scenario.auto.endpoint_inset_m=20.0"]
-TUNNEL_CHECKPOINT = REPO / "data" / "models" / "surrogate_cpu_small.pt"
 
 
 def _compose(overrides):
@@ -157,14 +156,17 @@ def test_bad_city_end_points_are_refused_in_tile_local_terms(tile, given, messag
         (["scenario.auto.ceiling_m=80.0"], r"auto.ceiling_m <= the domain top \(64 m\)"),
         (["source=surrogate", "checkpoint=MISSING"], (r"no surrogate checkpoint at .*surrogate_city.pt: train one at 4 m "
                                                      r"cells .*data.dx=4.*source=naive")),
-        (["source=surrogate", f"checkpoint={TUNNEL_CHECKPOINT}"], (r"trained at 0.125 m cells but scene helsinki_centre "
+        (["source=surrogate", "checkpoint=TUNNEL"], (r"trained at 0.125 m cells but scene helsinki_centre "
                                                                   r"has 4 m cells")),
     ],
 )
-def test_bad_city_requests_fail_in_one_line_and_write_nothing(tmp_path, overrides, message):
-    if any("cpu_small" in o for o in overrides) and not TUNNEL_CHECKPOINT.exists():
-        pytest.skip("no shipped wind-tunnel surrogate in data/models")
-    overrides = [o.replace("MISSING", str(tmp_path / "surrogate_city.pt")) for o in overrides]
+def test_bad_city_requests_fail_in_one_line_and_write_nothing(tmp_path, trained_checkpoint, overrides, message):
+    from windplan.model import Surrogate, load_surrogate
+
+    city_model = load_surrogate(trained_checkpoint)
+    tunnel = Surrogate(city_model.net, city_model.stats, dx=0.125).save(tmp_path / "tunnel.pt")  # a tunnel spacing
+    overrides = [o.replace("MISSING", str(tmp_path / "surrogate_city.pt")).replace("TUNNEL", str(tunnel))
+                 for o in overrides]
     out, cfg = _plan(tmp_path, "source=naive", *overrides)
     with pytest.raises(PlanTaskError, match=message) as info:
         run(cfg)
