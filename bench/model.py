@@ -3,6 +3,7 @@
     python bench/model.py --quick          # skips the paper-size network at 256 x 256 x 80 (~100 s)
     python bench/model.py                  # everything
     python bench/model.py --threads 1 --repeats 5
+    python bench/model.py --only-city      # the city model against the CFD it replaces (below)
 
 Cases (batch 1, fp32, CPU): a training step (forward, masked loss, backward, AdamW) at
 64 x 64 x 24; inference through :meth:`Surrogate.predict_model_frame` (padding included) at
@@ -13,6 +14,19 @@ resident memory is its own. The CPU may be shared: every time is the median of
 ``--repeats`` runs after a warm-up, and every case is also given as a ratio to a baseline
 measured in the same run (one 8 -> 8 channel 3x3x3 convolution over the same grid), which
 cancels most of the machine's load.
+
+**The city case** (``city``, one process): the densest Helsinki tile at the city plan size
+(256 x 256 x 32 at 4 m, buildings clipped at the 500 m footprint, as ``plan.py scenario=helsinki``
+builds it), a 5 m/s wind from 225 deg. It times the city surrogate's full
+:meth:`Surrogate.predict` (``--city-checkpoint``, default ``data/models/surrogate_city.pt``;
+without one, the ``cpu_small`` network with random weights at 4 m stands in and the table says
+so: the time depends on the architecture, not on the weights) and then, in the same process on
+the same scene and wind, the lbmpy CFD it replaces (``--cfd-threads``, 1 as the campaigns run):
+the set-up (boundary lists, initial state), ``--cfd-steps`` plain time steps, and single sampled
+steps. The CFD's wall time is **projected** to the dataset schedule (4 flow-throughs, averages
+over the last 2 every 0.02: ``'schedule.flow_throughs=[4,2,0.02]'``) as set-up + total steps x
+step time + samples x the extra cost of a sampled step; stability checks are left out (small).
+Only the CFD is scaled; the surrogate's time is measured whole.
 """
 
 from __future__ import annotations
@@ -25,9 +39,11 @@ import statistics
 import subprocess
 import sys
 import time
+from pathlib import Path
 from typing import Any
 
-GRIDS = {"small": (64, 64, 24), "paper": (256, 256, 80)}
+GRIDS = {"small": (64, 64, 24), "paper": (256, 256, 80), "city": (256, 256, 32)}
+CITY_CHECKPOINT = Path(__file__).resolve().parents[1] / "data" / "models" / "surrogate_city.pt"
 
 
 def _stats(dx: float, nz: int) -> Any:
@@ -59,6 +75,61 @@ def _median_time(fn: Any, repeats: int) -> tuple[float, list[float]]:
         fn()
         times.append(time.perf_counter() - t0)
     return statistics.median(times), times
+
+
+def city_tile() -> Any:
+    """The densest 500 m Helsinki tile, clipped, in 256 x 256 x 32 cells at 4 m (``plan.py scenario=helsinki``)."""
+    from windplan.geometry.tiles import load_tile
+
+    root = Path(__file__).resolve().parents[1]
+    return load_tile(root / "data" / "osm" / "helsinki_centre.osm.pbf", footprint=500.0, dx=4.0,
+                     shape=GRIDS["city"], clip=True)
+
+
+def run_city(checkpoint: str, repeats: int, cfd_steps: int, cfd_threads: int) -> dict[str, Any]:
+    """The city surrogate's predict and the lbmpy CFD on the same tile and wind, in this process (see the docstring)."""
+    import numpy as np
+    import torch
+
+    from windplan.cfd import Inflow
+    from windplan.cfd.lbmpy_engine import LbmpySolver
+    from windplan.cfd.schedule import Schedule, flow_through_steps
+    from windplan.model import PRESETS, FilmUNet, Surrogate, count_parameters, load_surrogate
+
+    scene = city_tile()
+    speed, wind_from = 5.0, 225.0
+    out: dict[str, Any] = {"preset": "city", "kind": "city", "grid": "x".join(map(str, scene.shape)),
+                           "threads": torch.get_num_threads(), "cfd_threads": cfd_threads}
+    if Path(checkpoint).is_file():
+        surrogate = load_surrogate(checkpoint, dx=scene.dx)
+        out["model"] = str(checkpoint)
+    else:
+        torch.manual_seed(0)
+        surrogate = Surrogate(FilmUNet(**PRESETS["cpu_small"]), _stats(scene.dx, scene.shape[2]), dx=scene.dx)
+        out["model"] = "cpu_small, untrained stand-in (no city checkpoint)"
+    out["params"] = count_parameters(surrogate.net)
+    out["seconds"], out["all"] = _median_time(lambda: surrogate.predict(scene, speed, wind_from), repeats)
+    out["peak_rss_gb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e6  # before the CFD allocates
+
+    inflow = Inflow(speed, wind_from, z0=0.5, z_ref=10.0)  # the city scenarios' inflow
+    solver = LbmpySolver(threads=cfd_threads)
+    solver.kernels()  # compiled or loaded from the cache before timing the set-up
+    t0 = time.perf_counter()
+    sim = solver.prepare(scene, inflow)
+    setup = time.perf_counter() - t0
+    sim.run(20)  # warm-up: page faults, caches
+    step_s, _ = _median_time(lambda: sim.run(cfd_steps), max(1, repeats))
+    step_s /= cfd_steps
+    sampled_s, _ = _median_time(lambda: sim.run(1, sample=True), 5)
+    # As simulate.py makes the schedule: flow-throughs of the world domain's length.
+    units = inflow.lattice_units(scene.dx, scene.extent[2])
+    schedule = Schedule.from_flow_throughs(4, 2, 0.02, flow_through_steps(scene.extent[0], speed, units))
+    cells = float(np.prod(scene.shape))
+    cfd_s = setup + schedule.total_steps * step_s + schedule.n_samples * max(sampled_s - step_s, 0.0)
+    out |= {"cfd_setup_s": setup, "cfd_step_s": step_s, "cfd_mlups": cells / step_s / 1e6,
+            "cfd_sample_extra_s": max(sampled_s - step_s, 0.0), "cfd_schedule_steps": schedule.total_steps,
+            "cfd_samples": schedule.n_samples, "cfd_projected_s": cfd_s, "speedup": cfd_s / out["seconds"]}
+    return out
 
 
 def run_case(preset: str, kind: str, grid_name: str, repeats: int) -> dict[str, Any]:
@@ -112,17 +183,33 @@ def run_case(preset: str, kind: str, grid_name: str, repeats: int) -> dict[str, 
     return out
 
 
+def _city(args: argparse.Namespace) -> dict[str, Any]:
+    cmd = [sys.executable, __file__, "--case=city", "--repeats", str(args.repeats), "--city-checkpoint",
+           args.city_checkpoint, "--cfd-steps", str(args.cfd_steps), "--cfd-threads", str(args.cfd_threads)]
+    if args.threads:
+        cmd += ["--threads", str(args.threads)]
+    proc = subprocess.run(cmd, capture_output=True, text=True, check=True)
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--quick", action="store_true", help="skip the paper-size network at 256 x 256 x 80")
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's choice)")
+    parser.add_argument("--only-city", action="store_true", help="only the city model against its CFD")
+    parser.add_argument("--city-checkpoint", default=str(CITY_CHECKPOINT))
+    parser.add_argument("--cfd-steps", type=int, default=200, help="lbmpy steps per timed block in the city case")
+    parser.add_argument("--cfd-threads", type=int, default=1, help="lbmpy threads in the city case")
     parser.add_argument("--case", help=argparse.SUPPRESS)  # preset:kind:grid, run by the parent process
     args = parser.parse_args()
     if args.threads:
         import torch
 
         torch.set_num_threads(args.threads)
+    if args.case == "city":
+        print(json.dumps(run_city(args.city_checkpoint, args.repeats, args.cfd_steps, args.cfd_threads)))
+        return
     if args.case:
         print(json.dumps(run_case(*args.case.split(":"), repeats=args.repeats)))
         return
@@ -132,6 +219,11 @@ def main() -> None:
              ("paper", "train", "small"), ("paper", "infer", "small")]
     if not args.quick:
         cases.append(("paper", "infer", "paper"))
+    if args.only_city:
+        cases = [("conv", "baseline", "city")]
+    else:
+        cases.insert(2, ("conv", "baseline", "city"))
+        cases.append(("cpu_small", "infer", "city"))
     print(f"load average before: {os.getloadavg()[0]:.2f}; cpu count {os.cpu_count()}")
     results = []
     for preset, kind, grid in cases:
@@ -145,6 +237,8 @@ def main() -> None:
         print(f"  {preset:9s} {kind:8s} {r['grid']:>10s}: {r['seconds']:8.3f} s (runs {[round(t, 2) for t in r['all']]}), "
               f"peak RSS {r['peak_rss_gb']:.2f} GB" + (f", {r['params'] / 1e6:.2f} M params" if "params" in r else ""),
               flush=True)
+    city = _city(args)
+    results.append(city)
     base = {r["grid"]: r["seconds"] for r in results if r["kind"] == "baseline"}
     print(f"\nload average after: {os.getloadavg()[0]:.2f}")
     print("| network | case | grid | time [s] | x baseline conv | peak RSS [GB] |")
@@ -153,6 +247,16 @@ def main() -> None:
         if r["kind"] != "baseline":
             print(f"| {r['preset']} | {r['kind']} | {r['grid']} | {r['seconds']:.3f} | {r['seconds'] / base[r['grid']]:.0f} "
                   f"| {r['peak_rss_gb']:.2f} |")
+    print(f"\ncity model ({city['model']}, {city['params'] / 1e6:.2f} M params) at {city['grid']}, "
+          f"{city['threads']} torch threads: predict {city['seconds']:.2f} s (runs {[round(t, 2) for t in city['all']]})")
+    print(f"lbmpy on the same tile and wind, {city['cfd_threads']} thread(s): set-up {city['cfd_setup_s']:.1f} s, "
+          f"{city['cfd_step_s'] * 1e3:.1f} ms per step ({city['cfd_mlups']:.1f} MLUPS), +{city['cfd_sample_extra_s'] * 1e3:.1f} "
+          f"ms per sampled step; the dataset schedule's {city['cfd_schedule_steps']} steps and {city['cfd_samples']} "
+          f"samples project to {city['cfd_projected_s']:.0f} s")
+    print(f"goal: surrogate >= 100x faster than that CFD: {city['speedup']:.0f}x "
+          f"({'met' if city['speedup'] >= 100 else 'NOT met'})")
+    if args.only_city:
+        return
     for grid, kind in (("64x64x24", "train"), ("64x64x24", "infer"), ("256x256x80", "infer")):
         pair = {r["preset"]: r["seconds"] for r in results if r["grid"] == grid and r["kind"] == kind}
         if len(pair) == 2:
