@@ -18,7 +18,7 @@ start_lonlat: null        # city scenarios: [lon, lat, alt] (WGS 84 degrees, met
 goal_lonlat: null
 speed: ${scenario.speed}                  # [m/s]
 wind_from_deg: ${scenario.wind_from_deg}  # [deg], meteorological
-checkpoint: ${scenario.checkpoint}        # the scenario's surrogate (its spacing); checkpoint=<file> overrides
+checkpoint: ${oc.select:scenario.checkpoint,null}   # the scenario's surrogate (its spacing); checkpoint=<file> overrides
 # The CFD wind of the scene (a flow shard from simulate.py); plans are judged on it when present.
 cfd_flow: ${paths.data_dir}/flows/${scenario.name}.h5
 judge_on_cfd: true

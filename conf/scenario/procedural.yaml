@@ -10,6 +10,7 @@ name: ${scenario.family}-${scenario.scale}-s${scenario.seed}
 dx: 0.125             # [m]: the scale's spacing (procedural scenes are built on their scale's grid)
 wind_from_deg: 270
 speed: 5.0
+checkpoint: ${paths.data_dir}/models/surrogate_cpu_small.pt   # tunnel scale; at city scale pass checkpoint=<4 m model>
 # The tunnel corridor of scenario 1: 0.5 m clear of the walls and the fans, 0.3 m above the floor.
 corridor:
   lo: [0.5, 0.5, 0.3]
@@ -21,4 +22,6 @@ inflow:
   z_ref: 1.0            # [m] height where the profile equals `speed`
 proximity_sigma_m: 0.15   # [m] width of the challenge's obstacle-proximity kernel
 clearance_m: 0.1          # [m] vehicle radius with prop guards plus a margin
+v_max: 0.5                # [m/s] a Crazyflie in the tunnel
+a_max: 1.0                # [m/s^2]
 poly4d_error_m: 0.02      # [m] Crazyflie Poly4D pieces within 2 cm of the trajectory
