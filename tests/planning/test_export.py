@@ -2,9 +2,12 @@
 
 import json
 
+import jsonschema
 import numpy as np
+import pyogrio
 import pytest
 import shapely
+from pymavlink import mavwp
 
 from windplan.planning import PlanningError, plan_flight
 from windplan.planning.export import from_lonlat, qgc_plan_of, save_geojson, save_qgc_plan, save_wpl, to_lonlat
@@ -69,7 +72,6 @@ def _metres(lonlat: np.ndarray) -> np.ndarray:
 
 
 def test_geojson_reads_back_with_gdal_to_a_tenth_of_a_millimetre(plan, tmp_path):
-    pyogrio = pytest.importorskip("pyogrio")
     path = save_geojson(plan, tmp_path / "plan.geojson", CRS, properties={"source": "naive", "scenario": "tower"},
                         sample_dt=0.5)
     meta, _, geometry, fields = pyogrio.raw.read(path)
@@ -96,7 +98,6 @@ def test_geojson_altitudes_follow_a_given_ground_height(plan, tmp_path):
 
 
 def test_wpl_reads_back_with_pymavlink(plan, tmp_path):
-    mavwp = pytest.importorskip("pymavlink.mavwp")
     path = save_wpl(plan, tmp_path / "plan.waypoints", CRS)
     assert path.read_text().splitlines()[0] == "QGC WPL 110"
     loader = mavwp.MAVWPLoader()
@@ -114,7 +115,6 @@ def test_wpl_reads_back_with_pymavlink(plan, tmp_path):
 
 
 def test_qgc_plan_matches_the_schema_and_round_trips(plan, tmp_path):
-    jsonschema = pytest.importorskip("jsonschema")
     fence = [(ORIGIN[0], ORIGIN[1]), (ORIGIN[0] + 160, ORIGIN[1]), (ORIGIN[0] + 160, ORIGIN[1] + 120),
              (ORIGIN[0], ORIGIN[1] + 120)]
     doc = json.loads(save_qgc_plan(plan, tmp_path / "plan.plan", CRS, fence_xy=fence).read_text())
