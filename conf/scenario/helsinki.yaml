@@ -18,6 +18,7 @@ keep_roofs: false     # building=roof canopies are skipped by default
 wind_from_deg: 270
 speed: 5.0
 checkpoint: ${paths.data_dir}/models/surrogate_city.pt   # the 4 m surrogate plan.py uses here (checkpoint= overrides)
+checkpoint_train: python train.py experiment=city         # how to make it (named when it is missing)
 # Flights are given in tile-local metres: x east and y north of the tile centre, z above the ground.
 corridor: null        # {lo: [x, y, z], hi: [x, y, z]}; null = the footprint square from auto.floor_m to auto.ceiling_m
 start: null           # [x, y, z]; null = the default rule below (or plan.py start_lonlat=[lon, lat, alt])

@@ -155,7 +155,7 @@ def test_bad_city_end_points_are_refused_in_tile_local_terms(tile, given, messag
         (["start_lonlat=[23.76,61.50,20.0]"], r"start_lonlat .* lies outside the extract"),
         (["scenario.auto.ceiling_m=80.0"], r"auto.ceiling_m <= the domain top \(64 m\)"),
         (["source=surrogate", "checkpoint=MISSING"], (r"no surrogate checkpoint at .*surrogate_city.pt: train one at 4 m "
-                                                     r"cells .*data.dx=4.*source=naive")),
+                                                     r"cells with `python train.py experiment=city`.*source=naive")),
         (["source=surrogate", "checkpoint=TUNNEL"], (r"trained at 0.125 m cells but scene helsinki_centre "
                                                                   r"has 4 m cells")),
     ],

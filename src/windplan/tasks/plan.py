@@ -93,9 +93,9 @@ def surrogate_flow(cfg: DictConfig, scene: Scene, speed: float, wind_from_deg: f
                             f"(trained at {scene.dx:g} m cells) or plan without wind with source=naive")
     path = Path(cfg.checkpoint)
     if not path.exists():
-        raise PlanTaskError(f"no surrogate checkpoint at {path}: train one at {scene.dx:g} m cells with `python train.py "
-                            f"data.data_dir=<shards> data.dx={scene.dx:g}` and pass checkpoint=<run>/checkpoints/best.ckpt, "
-                            f"or plan without wind with source=naive")
+        recipe = cfg.scenario.get("checkpoint_train") or f"python train.py data.data_dir=<shards> data.dx={scene.dx:g}"
+        raise PlanTaskError(f"no surrogate checkpoint at {path}: train one at {scene.dx:g} m cells with `{recipe}` and "
+                            f"pass checkpoint=<run dir>/surrogate.pt, or plan without wind with source=naive")
     try:
         surrogate = load_surrogate(path)
         if not np.isclose(surrogate.dx, scene.dx, rtol=1e-6):
