@@ -11,7 +11,7 @@ field and compared with the exact CFD optimum:
 
     regret = C_cfd(path) / C_cfd(CFD-optimal path) - 1.
 
-The naive plans are the baseline measured in the same run. Goal (issue 5): median surrogate
+The naive plans are the baseline measured in the same run. Goal: median surrogate
 regret <= 5 %. Samples at (near) still air are left out: every field is calm there.
 """
 
@@ -79,7 +79,7 @@ def main() -> None:
                  for name, f in fields.items()}
         searched = {name: checker.inflate(c) for name, c in costs.items()}
         for start, goal in draw_pairs(checker, rng, per_sample):
-            kw = dict(dx=scene.dx, origin=scene.origin, corridor=CORRIDOR)
+            kw = {"dx": scene.dx, "origin": scene.origin, "corridor": CORRIDOR}
             optimum = find_path(searched["cfd"], start, goal, **kw).cost
             row = {"sample": ref.sample_id, "speed": ref.speed}
             for name in ("surrogate", "naive"):

@@ -6,9 +6,13 @@
 defaults:
   - _self_
   - paths: default
+  - hydra: default
   - scenario: scenario1
   - challenge: default
   - planner: default
+
+task_name: plan
+run_name: ${task_name}/${scenario.name}   # outputs/plan/<scenario>/<time>
 
 source: null            # surrogate | cfd | naive; null = surrogate and naive (the shipped default)
 compare: false          # all three sources
@@ -27,12 +31,3 @@ export:
   firmware: px4           # px4 | ardupilot: the .plan file's firmwareType
   land: false             # end the mission with a landing at the goal (default: hover there)
   ground_altitude_m: null # the ground's height [m] (ellipsoidal for GeoJSON, AMSL for home); null: heights above ground
-
-hydra:
-  run:
-    dir: ${paths.log_dir}/plan/${scenario.name}/${now:%Y-%m-%d_%H-%M-%S}
-  sweep:
-    dir: ${paths.log_dir}/plan-multirun/${now:%Y-%m-%d_%H-%M-%S}
-    subdir: ${hydra.job.num}
-  job:
-    chdir: false

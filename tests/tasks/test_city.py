@@ -16,7 +16,7 @@ from windplan.geometry.tiles import xy_to_lonlat
 from windplan.planning import ClearanceChecker, load_plan
 from windplan.tasks import city
 from windplan.tasks.plan import PlanTaskError, run
-from windplan.tasks.scenes import build_scene
+from windplan.tasks.scenario import build_scene
 
 REPO = Path(__file__).resolve().parents[2]
 CONF_DIR = REPO / "conf"
@@ -188,7 +188,7 @@ def test_wind_tunnel_scenes_write_no_map_files(tmp_path, caplog):
 
 def test_plan_script_refuses_a_far_lonlat_in_one_line(tmp_path):
     proc = subprocess.run([sys.executable, str(REPO / "plan.py"), *SMALL, "source=naive", "start_lonlat=[10.0,50.0,20.0]",
-                           f"hydra.run.dir={tmp_path}"], capture_output=True, text=True, timeout=300, check=False)
+                           f"hydra.run.dir={tmp_path / 'run'}"], capture_output=True, text=True, timeout=300, check=False)
     assert proc.returncode == 1
-    assert proc.stderr.strip().splitlines()[-1].startswith("plan.py: start_lonlat (10.000000, 50.000000) lies outside")
-    assert not list(tmp_path.glob("plan_*"))
+    assert proc.stderr.strip().splitlines()[-1].startswith("error: start_lonlat (10.000000, 50.000000) lies outside")
+    assert "Traceback" not in proc.stderr and not (tmp_path / "run").exists()

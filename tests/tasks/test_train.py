@@ -65,8 +65,8 @@ def test_wandb_offline_writes_a_local_run_with_images(shard_dir, tmp_path, monke
 
 def _train_py(args, tmp_path, timeout=240):
     env = dict(os.environ, WANDB_MODE="offline", HYDRA_FULL_ERROR="1", PYTHONWARNINGS="ignore")
-    proc = subprocess.run([sys.executable, str(REPO / "train.py"), *args], check=False, cwd=tmp_path, env=env,
-                          capture_output=True, text=True, timeout=timeout)
+    proc = subprocess.run([sys.executable, str(REPO / "train.py"), *args], cwd=tmp_path, env=env,
+                          capture_output=True, text=True, timeout=timeout, check=False)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     return proc
 

@@ -47,8 +47,8 @@ from __future__ import annotations
 import math
 import zlib
 from collections.abc import Callable, Mapping, Sequence
-from itertools import pairwise
 from dataclasses import asdict, dataclass, replace
+from itertools import pairwise
 from typing import Any
 
 import numpy as np
@@ -57,8 +57,8 @@ from shapely import affinity
 from shapely.geometry import Point, Polygon, box
 from shapely.geometry.base import BaseGeometry
 
-from windplan.geometry.errors import GeometryError
-from windplan.geometry.scene import Scene, check_positive, check_shape
+from windplan.geometry.errors import GeometryError, check_positive
+from windplan.geometry.scene import Scene, check_shape
 
 Site = tuple[float, float, float, float]
 """``(xmin, ymin, xmax, ymax)`` [m] of the area where buildings may stand."""

@@ -34,8 +34,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from windplan.geometry.errors import GeometryError
-from windplan.geometry.scene import Box, Scene, check_positive, extrude, grid_shape
+from windplan.geometry.errors import GeometryError, check_positive
+from windplan.geometry.scene import Box, Scene, extrude, grid_shape
 
 TUNNEL_EXTENT: tuple[float, float, float] = (5.0, 3.0, 3.0)
 """Domain size [m] of the wind-tunnel scenes along x, y, z."""
@@ -115,7 +115,7 @@ def _check_inside(solid: Box, domain: Box, what: str) -> None:
     lo_ok = all(s >= d - 1e-9 for s, d in zip(solid.lo[:2], domain.lo[:2]))
     hi_ok = all(s <= d + 1e-9 for s, d in zip(solid.hi[:2], domain.hi[:2]))
     if not (lo_ok and hi_ok):
-        raise GeometryError(f"{what} {solid.as_dict()} does not fit in the domain {domain.as_dict()}")
+        raise GeometryError(f"{what} {solid} does not fit in the domain {domain}")
 
 
 def scenario1_solids(offset: tuple[float, float] = (0.0, 0.0), height_scale: float = 1.0) -> list[Box]:

@@ -36,6 +36,7 @@ from typing import Any
 import numpy as np
 from pyproj import Transformer
 
+from windplan.files import atomic_path
 from windplan.planning.errors import PlanningError
 from windplan.planning.plan import Plan
 
@@ -240,11 +241,9 @@ def wpl_of(plan: Plan, crs: str, *, origin_xy: Sequence[float] = (0.0, 0.0), gro
 
 
 def _write_text(path: str | os.PathLike[str], text: str) -> Path:
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(text, encoding="utf-8")
-    os.replace(tmp, path)  # never leave a half-written mission under the final name
-    return path
+    with atomic_path(path) as tmp:  # never a half-written mission under the final name
+        tmp.write_text(text, encoding="utf-8")
+    return Path(path)
 
 
 def _json_text(doc: dict[str, Any], indent: int | None) -> str:

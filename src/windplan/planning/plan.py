@@ -16,6 +16,8 @@ from typing import Any
 import numpy as np
 from scipy.interpolate import BSpline
 
+from windplan.errors import plain
+from windplan.files import atomic_path
 from windplan.geometry.scene import Box
 from windplan.planning.crazyflie import Poly4DPiece, fit_poly4d
 from windplan.planning.errors import PlanningError
@@ -114,14 +116,15 @@ class Plan:
         }
 
     def save_json(self, path: str | os.PathLike[str], sample_dt: float = 0.1) -> None:
-        """Write the versioned JSON plan."""
-        with open(path, "w", encoding="utf-8") as fh:
-            json.dump(self.to_dict(sample_dt), fh, indent=1)
+        """Write the versioned JSON plan (atomically: :func:`windplan.files.atomic_path`)."""
+        text = json.dumps(self.to_dict(sample_dt), indent=1)
+        with atomic_path(path) as tmp:
+            tmp.write_text(text, encoding="utf-8")
 
     def save_csv(self, path: str | os.PathLike[str], dt: float = 0.05) -> None:
         """Write trajectory samples every ``dt`` [s] as CSV columns ``t, x, y, z`` [s, m]."""
         t, pos = self.trajectory.sample(dt)
-        with open(path, "w", newline="", encoding="utf-8") as fh:
+        with atomic_path(path) as tmp, open(tmp, "w", newline="", encoding="utf-8") as fh:
             w = csv.writer(fh)
             w.writerow(["t", "x", "y", "z"])
             for ti, p in zip(t, pos):
@@ -241,13 +244,14 @@ def plan_flight(
     p1 = np.asarray(goal, dtype=float)
     for name, p in (("start", p0), ("goal", p1)):
         if p.shape == (3,) and np.all(np.isfinite(p)) and not checker.safe(p[None])[0]:
-            raise PlanningError(f"{name} {tuple(p)} is inside a building or within {clearance_m} m of one or the floor")
+            raise PlanningError(f"{name} {plain(p)} is inside a building or within {plain(clearance_m)} m of one or "
+                                f"the floor")
     res: PathResult = find_path(search_cost, p0, p1, dx=dx, origin=origin, corridor=corridor)
     dense = np.vstack([p0, res.points[1:-1], p1]) if len(res.points) > 1 else np.vstack([p0, p1])
     waypoints = shortcut(dense, checker, cost, rel_tol=shortcut_tol)
     traj = fit_trajectory(waypoints, v_max=v_max, a_max=a_max, checker=checker)
-    kw = dict(dx=dx, origin=origin)
-    t, pos = traj.sample(max(traj.duration / 4000, dx / (8 * v_max)))
+    kw = {"dx": dx, "origin": origin}
+    _t, pos = traj.sample(max(traj.duration / 4000, dx / (8 * v_max)))
     costs = {
         "grid_path": res.cost,
         "grid_path_on_cost": path_cost(cost, res.cells, dx=dx),

@@ -31,11 +31,12 @@ import numpy as np
 
 from windplan.geometry import Box, GeometryError, Scene
 from windplan.geometry.tiles import lonlat_to_xy, xy_to_lonlat
+from windplan.tasks.cli import TaskError
 
 log = logging.getLogger(__name__)
 
 
-class CityRequestError(ValueError):
+class CityRequestError(TaskError):
     """A city start, goal or corridor that cannot be served (the message says why, in tile-local terms)."""
 
 

@@ -28,8 +28,10 @@ from omegaconf import DictConfig
 
 from windplan.data.dataset import read_model_frame
 from windplan.data.transforms import fit_grid, unfit_grid
+from windplan.errors import plain, plural
 from windplan.model.inference import Surrogate, load_surrogate
 from windplan.model.metrics import normalised_l2
+from windplan.tasks.cli import TaskError
 
 log = logging.getLogger(__name__)
 
@@ -95,7 +97,7 @@ def evaluate(surrogate: Surrogate, datamodule: Any, split: str = "test", figure_
             rows.append({"sample": ref.label, "family": ref.family, "speed": ref.speed, "predictor": name,
                          **_nl2_row(p.astype(np.float32), target, fluid, channels)})
         if out_dir is not None and i == figure_sample:
-            from windplan.model.plots import prediction_figure
+            from windplan.model.figures import prediction_figure
 
             fig = prediction_figure(target, pred, fluid, surrogate.dx,
                                     title=f"{ref.label}, U = {ref.speed:.2f} m/s (model frame)")
@@ -121,8 +123,8 @@ def evaluate(surrogate: Surrogate, datamodule: Any, split: str = "test", figure_
             writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
             writer.writeheader()
             writer.writerows(rows)
-        lines = [f"Held-out split `{split}`: {len(refs)} samples; mean per-sample normalised L2 error "
-                 f"(fluid cells, physical units).", "", "| predictor | " + " | ".join(keys) + " |",
+        lines = [(f"Held-out split `{split}`: {plural(len(refs), 'sample')}; mean per-sample normalised L2 error "
+                  f"(fluid cells, physical units)."), "", "| predictor | " + " | ".join(keys) + " |",
                  "|---|" + "---|" * len(keys)]
         lines += [f"| {name} | " + " | ".join(f"{summary[name][k]:.4f}" for k in keys) + " |"
                   for name in ("model", *BASELINES)]
@@ -143,7 +145,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     import hydra
 
     if not cfg.get("ckpt_path"):
-        raise ValueError("mode=eval needs ckpt_path=/path/to/checkpoint.ckpt")
+        raise TaskError("mode=eval needs ckpt_path=/path/to/checkpoint.ckpt")
     out = Path(cfg.paths.output_dir)
     out.mkdir(parents=True, exist_ok=True)
     surrogate = load_surrogate(cfg.ckpt_path)
@@ -151,8 +153,8 @@ def run(cfg: DictConfig) -> dict[str, Any]:
                                          augment=False)
     datamodule.prepare_split()
     if not np.isclose(datamodule.dx, surrogate.dx):
-        raise ValueError(f"{cfg.ckpt_path} was trained at {surrogate.dx} m but {cfg.data.data_dir} has "
-                         f"{datamodule.dx} m cells")
+        raise TaskError(f"{cfg.ckpt_path} was trained at {plain(surrogate.dx)} m but {cfg.data.data_dir} has "
+                        f"{plain(datamodule.dx)} m cells")
     splits = cfg.eval.split
     if isinstance(splits, str):
         return _evaluate_split(surrogate, datamodule, cfg, splits, out)

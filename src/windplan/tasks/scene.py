@@ -10,10 +10,10 @@ from typing import Any
 import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
-from windplan.geometry.plots import plot_heightmap, plot_scene_3d
 from windplan.geometry import GeometryError
+from windplan.geometry.figures import plot_heightmap, plot_scene_3d
 from windplan.geometry.rotation import flow_angle_deg
-from windplan.tasks.scenes import build_scene, corridor_of, osm_load_options
+from windplan.tasks.scenario import build_scene, corridor_of, osm_load_options
 
 log = logging.getLogger(__name__)
 
@@ -25,7 +25,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     ``scene.npz`` (occupancy and signed distance [m], world frame or the model frame of
     ``wind_from_deg``) and ``summary.json``. Returns the summary.
     """
-    spec = OmegaConf.to_container(cfg.scenario, resolve=True)
+    spec = OmegaConf.to_container(cfg.scenario, resolve=True, throw_on_missing=True)
     out = Path(cfg.paths.output_dir)
     out.mkdir(parents=True, exist_ok=True)
     if cfg.list_tiles:
