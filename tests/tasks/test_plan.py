@@ -147,7 +147,7 @@ def test_naive_plan_over_a_real_osm_tile(tmp_path):
     # clearance cells made impassable), by scikit-image's independent Dijkstra between the end cells.
     searched = ClearanceChecker(scene.occupancy, scene.dx, scene.origin, 2.0).inflate(
         challenge_field(None, scene, ChallengeWeights(**plan.weights)))
-    s, g = (tuple(cell_index(p, scene.origin, scene.dx, scene.shape)) for p in (start, goal))
+    s, g = (tuple(cell_index(p, scene.origin, scene.dx, scene.shape)) for p in (plan.start, plan.goal))
     cumulative, _ = MCP_Geometric(searched).find_costs(starts=[s], ends=[g])
     assert rows[0]["cost_own_field"] == pytest.approx(cumulative[g] * scene.dx, rel=1e-9)
     assert plan.poly4d == [] and not (tmp_path / "plan_naive.poly4d").exists()  # no Crazyflie export at city scale
