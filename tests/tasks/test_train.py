@@ -12,20 +12,11 @@ import pytest
 import yaml
 from hydra import compose, initialize_config_dir
 
-from windplan.data.synthetic import write_synthetic_dataset
 from windplan.model import load_surrogate
 from windplan.tasks.train import run
 
 REPO = Path(__file__).resolve().parents[2]
 CONF_DIR = REPO / "conf"
-
-
-@pytest.fixture(scope="module")
-def shard_dir(tmp_path_factory):
-    """6 geometries x 2 speeds at 16 x 16 x 8, as in tests/data."""
-    out = tmp_path_factory.mktemp("shards")
-    write_synthetic_dataset(out, n_geometries=6, speeds=(2.0, 5.0), grid=(16, 16, 8), wind_from_deg=(270.0, 180.0))
-    return out
 
 
 def _compose(overrides, return_hydra_config=False):
