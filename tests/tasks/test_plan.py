@@ -159,18 +159,19 @@ def test_naive_plan_over_a_real_osm_tile(tmp_path):
 
     overrides = ["scenario=helsinki", "scenario.dx=8.0", "scenario.shape=[64,64,16]", "scenario.footprint=400.0"]
     scene = build_scene(_compose("plan", [*overrides, "paths.output_dir=unused"]).scenario)
-    x0, y0, _ = scene.origin
-    start, goal = [x0 + 20.0, y0 + 20.0, 30.0], [x0 + 490.0, y0 + 490.0, 30.0]
+    cx, cy = scene.source["centre_xy"]
+    start, goal = [-190.0, -190.0, 30.0], [190.0, 190.0, 30.0]  # tile-local: metres from the tile centre
     rows = run(_compose("plan", [*overrides, "source=naive", f"start={start}", f"goal={goal}",
                                  f"paths.output_dir={tmp_path}", f"cfd_flow={tmp_path / 'none.h5'}"]))
     plan = load_plan(tmp_path / "plan_naive.json")
+    assert np.allclose(plan.start, [cx - 190.0, cy - 190.0, 30.0]) and np.allclose(plan.goal, [cx + 190.0, cy + 190.0, 30.0])
     _, pos = plan.trajectory.sample(0.5)
     assert not scene.occupancy[tuple(cell_index(pos, scene.origin, scene.dx, scene.shape).T)].any()
     # The grid path is the optimum of the field the planner searched (the naive challenge with the
     # clearance cells made impassable), by scikit-image's independent Dijkstra between the end cells.
     searched = ClearanceChecker(scene.occupancy, scene.dx, scene.origin, 2.0).inflate(
         challenge_field(None, scene, ChallengeWeights(**plan.weights)))
-    s, g = (tuple(cell_index(p, scene.origin, scene.dx, scene.shape)) for p in (start, goal))
+    s, g = (tuple(cell_index(p, scene.origin, scene.dx, scene.shape)) for p in (plan.start, plan.goal))
     cumulative, _ = MCP_Geometric(searched).find_costs(starts=[s], ends=[g])
     assert rows[0]["cost_own_field"] == pytest.approx(cumulative[g] * scene.dx, rel=1e-9)
     assert plan.poly4d == [] and not (tmp_path / "plan_naive.poly4d").exists()  # no Crazyflie export at city scale

@@ -48,6 +48,7 @@ from windplan.planning import (
     plan_flight,
     polyline_cost,
 )
+from windplan.tasks import city
 from windplan.tasks.cli import TaskError, config_number
 from windplan.tasks.scenario import build_scene, corridor_of, read_flow, scenario_option
 
@@ -148,11 +149,20 @@ def surrogate_flow(cfg: DictConfig, scene: Scene, speed: float, wind_from_deg: f
     """The surrogate's prediction of the scene's wind, from the checkpoint ``checkpoint``."""
     from windplan.model.inference import SurrogateError, load_surrogate
 
+    if cfg.checkpoint is None:
+        raise PlanTaskError(f"scenario {cfg.scenario.name} names no surrogate checkpoint: pass checkpoint=<file> "
+                            f"(trained at {scene.dx:g} m cells) or plan without wind with source=naive")
     path = Path(cfg.checkpoint)
     if not path.exists():
-        raise PlanTaskError(f"no surrogate checkpoint at {path}; train one with `python train.py` or pass checkpoint=...")
+        recipe = cfg.scenario.get("checkpoint_train") or f"python train.py data.data_dir=<shards> data.dx={scene.dx:g}"
+        raise PlanTaskError(f"no surrogate checkpoint at {path}: train one at {scene.dx:g} m cells with `{recipe}` and "
+                            f"pass checkpoint=<run dir>/surrogate.pt, or plan without wind with source=naive")
     try:
-        return load_surrogate(path).predict(scene, speed, wind_from_deg)
+        surrogate = load_surrogate(path)
+        if not np.isclose(surrogate.dx, scene.dx, rtol=1e-6):
+            raise PlanTaskError(f"the surrogate {path} was trained at {surrogate.dx:g} m cells but scene {scene.name} has "
+                                f"{scene.dx:g} m cells: use a checkpoint trained at {scene.dx:g} m or source=naive")
+        return surrogate.predict(scene, speed, wind_from_deg)
     except SurrogateError as exc:
         raise PlanTaskError(f"the surrogate {path} cannot serve scene {scene.name}: {exc}") from exc
 
@@ -175,14 +185,33 @@ def _endpoint(value: Any, name: str, scene: Scene, corridor: Box | None) -> tupl
     return (float(p[0]), float(p[1]), float(p[2]))
 
 
+def _city_setup(cfg: DictConfig, spec: dict[str, Any], scene: Scene) -> tuple[Box, tuple[float, float, float],
+                                                                              tuple[float, float, float]]:
+    """Corridor, start and goal of a map tile (given in tile-local metres or lon/lat, or the defaults)."""
+    try:
+        frame = city.TileFrame.of(scene)
+        corridor = city.corridor(spec, scene, frame)
+        given = {k: cfg.get(k) for k in ("start", "goal", "start_lonlat", "goal_lonlat")}
+        start, goal, _ = city.endpoints(spec, scene, corridor, float(cfg.planner.clearance_m), given)
+    except city.CityRequestError as exc:
+        raise PlanTaskError(str(exc)) from None
+    return corridor, start, goal
+
+
 def compute(cfg: DictConfig) -> tuple[Scene, Box | None, list[Case], list[dict[str, Any]], Any]:
     """Plan every selected source and judge it on the CFD field; writes nothing."""
     speed = config_number(cfg.speed, "speed", minimum=0.0, unit="m/s", error=PlanTaskError)
     wind_from = config_number(cfg.wind_from_deg, "wind_from_deg", unit="deg", error=PlanTaskError)
     spec = OmegaConf.to_container(cfg.scenario, resolve=True, throw_on_missing=True)
     scene = build_scene(spec)
-    corridor = corridor_of(spec)
-    start, goal = _endpoint(cfg.start, "start", scene, corridor), _endpoint(cfg.goal, "goal", scene, corridor)
+    if city.is_city(spec):
+        corridor, start, goal = _city_setup(cfg, spec, scene)
+    else:
+        for name in ("start_lonlat", "goal_lonlat"):
+            if cfg.get(name) is not None:
+                raise PlanTaskError(f"{name} needs a map tile; scene {scene.name} has no CRS: give start / goal in metres")
+        corridor = corridor_of(spec)
+        start, goal = _endpoint(cfg.start, "start", scene, corridor), _endpoint(cfg.goal, "goal", scene, corridor)
     chosen = challenge_spec(cfg)
     informed = chosen.informed
     planner = OmegaConf.to_container(cfg.planner, resolve=True)
@@ -212,6 +241,8 @@ def compute(cfg: DictConfig) -> tuple[Scene, Box | None, list[Case], list[dict[s
     if chosen.calibration is not None:
         provenance.update(vehicle=chosen.calibration.vehicle.as_dict(),
                           calibration=str(Path(cfg.challenge.calibration).resolve()))
+    if city.is_city(spec):
+        provenance |= city.TileFrame.of(scene).as_dict()
     for case in cases:
         vehicle_case = case.variation is not None
         weights = chosen.calibration.coefficients.as_dict() if vehicle_case else case.weights.as_dict()
@@ -284,8 +315,9 @@ def format_table(rows: list[dict[str, Any]]) -> str:
 
 
 def write_outputs(out: Path, scene: Scene, corridor: Box | None, cases: list[Case], rows: list[dict[str, Any]],
-                  nofly: Any) -> None:
-    """Plan files per source, the comparison, the no-fly map and the figures."""
+                  nofly: Any, export: dict[str, Any] | None = None) -> None:
+    """Plan files per source, the comparison, the no-fly map, the figures, and for map tiles the
+    GeoJSON and ground-station missions (``export``: firmware, land, ground_altitude_m)."""
     from windplan.flight.crazyswarm import save_crazyswarm_csv
     from windplan.planning.figures import plot_plans
 
@@ -308,14 +340,18 @@ def write_outputs(out: Path, scene: Scene, corridor: Box | None, cases: list[Cas
     shown = next((c for c in cases if c.source != "naive"), cases[0])
     # the vehicle challenge's cells are nearly uniform (its wind term lives on the edges): show the paper's field
     field, title = (shown.challenge, "challenge") if shown.variation is None else (shown.paper, "paper challenge")
-    plot_plans(scene, corridor, [(c.source, c.plan) for c in cases], field, f"{shown.source} {title}", nofly.mask, out)
+    plans = [(c.source, c.plan) for c in cases]
+    frame = city.TileFrame.of(scene) if scene.crs is not None and "centre_xy" in scene.source else None
+    plot_plans(scene, corridor, plans, field, f"{shown.source} {title}", nofly.mask, out,
+               local_origin=None if frame is None else frame.centre_xy, place=None if frame is None else frame.label())
+    city.export_maps(out, scene, corridor, plans, export or {})
 
 
 def run(cfg: DictConfig) -> list[dict[str, Any]]:
     """Plan, compare, then write everything into ``cfg.paths.output_dir``; returns the comparison rows."""
     scene, corridor, cases, rows, nofly = compute(cfg)
     out = Path(cfg.paths.output_dir)
-    write_outputs(out, scene, corridor, cases, rows, nofly)
+    write_outputs(out, scene, corridor, cases, rows, nofly, OmegaConf.to_container(cfg.export, resolve=True))
     table = format_table(rows)
     print(table)
     (out / "comparison.txt").write_text(table + "\n")
