@@ -8,7 +8,8 @@ defaults:
   - paths: default
   - hydra: default
   - scenario: scenario1
-  - challenge: default
+  - challenge: paper
+  - vehicle: crazyflie_brushless
   - planner: default
 
 task_name: plan

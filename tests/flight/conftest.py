@@ -15,7 +15,7 @@ from windplan.planning import Plan, plan_flight
 
 REPO = Path(__file__).resolve().parents[2]
 CORRIDOR = Box((0.5, 0.5, 0.3), (3.5, 2.5, 2.6))  # conf/scenario/scenario1.yaml
-WEIGHTS = ChallengeWeights(sigma_m=0.15)  # conf/challenge/default.yaml with scenario 1's kernel width
+WEIGHTS = ChallengeWeights(sigma_m=0.15)  # conf/challenge/paper.yaml with scenario 1's kernel width
 
 
 @dataclass(frozen=True)

@@ -41,7 +41,7 @@ def wind_logs(scenario1_flow, short_plan):
 
 def test_still_air_tracks_the_plan(still_log, short_plan):
     log = still_log
-    traj = short_plan.trajectory
+    traj = short_plan.reference  # the Poly4D pieces, as a Crazyflie flies them
     np.testing.assert_allclose(log.t, log_clock(traj.duration, 100.0))
     np.testing.assert_allclose(log.target, traj.position(log.t))
     d = _displacement(log)
@@ -55,6 +55,21 @@ def test_still_air_tracks_the_plan(still_log, short_plan):
     assert m["vehicle_radius_m"] == 0.08 and m["failsafe_t"] is None and m["wall_s"] > 0
     assert m["gains"]["ki_pos"] == [4.0, 4.0, 8.0] and m["gains"]["kp_pos"] == [6.5, 6.5, 15.0]
     assert m["wind"]["kind"] == "cfd" and m["wind"]["turbulence"] is True
+
+
+def test_the_sim_flies_the_pieces_not_the_spline(scenario1_flow, short_plan):
+    """Pieces lifted 5 cm (the spline unchanged): the simulated vehicle follows them, as a Crazyflie would."""
+    assert short_plan.poly4d
+    pieces = [dataclasses.replace(p, z=p.z + np.float32(np.eye(8)[0] * 0.05)) for p in short_plan.poly4d]
+    lifted = dataclasses.replace(short_plan, poly4d=pieces)
+    sim = _backend(scenario1_flow, still=True, settle_s=0.5)
+    base, up = sim.fly(short_plan, seed=0), sim.fly(lifted, seed=0)
+    assert base.meta["reference"] == "poly4d" and up.t[-1] == pytest.approx(sum(p.duration for p in pieces))
+    assert np.allclose(up.target - base.target, [0.0, 0.0, 0.05], atol=1e-6)
+    assert np.mean(up.position[:, 2] - base.position[:, 2]) == pytest.approx(0.05, abs=0.005)
+    spline = sim.fly(dataclasses.replace(short_plan, poly4d=[]), seed=0)
+    assert spline.meta["reference"] == "spline"
+    assert np.allclose(spline.target, short_plan.trajectory.position(spline.t))
 
 
 def test_the_integral_removes_the_steady_drag_offset(wind_logs):
@@ -78,10 +93,11 @@ def test_same_seed_same_flight_other_seed_other_gusts(scenario1_flow, short_plan
     assert np.abs(a.position - c.position).max() > 1e-6
 
 
-def test_a_touch_of_the_tower_is_one_contact(scenario1_flow, short_plan):
+@pytest.mark.parametrize("engine", ["rotorpy", "compiled"])
+def test_a_touch_of_the_tower_is_one_contact(scenario1_flow, short_plan, engine):
     # the hop's centre passes 0.33-0.43 m from the tower: a 0.41 m disc starts clear and touches from t ~ 0.4 s
     # to the end (500 Hz steps in contact, one touch)
-    log = _backend(scenario1_flow, still=True, settle_s=0.2, vehicle_radius_m=0.41).fly(short_plan, seed=0)
+    log = _backend(scenario1_flow, still=True, settle_s=0.2, vehicle_radius_m=0.41, engine=engine).fly(short_plan, seed=0)
     assert log.contacts == 1
     (event,) = log.events_of("contact")
     assert event["detail"] == "building" and 0.2 < event["t"] < 0.7
@@ -124,7 +140,7 @@ def test_tracking_lost_lands_on_the_floor_and_keeps_the_log(scenario1_flow, shor
     np.testing.assert_allclose(log.position[-1, :2], start[:2], atol=0.02)
     assert log.position[-1, 2] < 0.035
     assert log.t[-1] == pytest.approx(log.events[-1]["t"]) and log.t[-1] > 0.4 + 0.5 + 0.75
-    np.testing.assert_allclose(log.target, short_plan.trajectory.position(log.t))
+    np.testing.assert_allclose(log.target, short_plan.reference.position(log.t))
     log.save(tmp_path / "lost.npz")
     back = load_flight_log(tmp_path / "lost.npz")
     np.testing.assert_array_equal(back.position, log.position)

@@ -104,6 +104,22 @@ def test_midpoint_insertion_fixes_overshoot():
         fit_trajectory(wp, v_max=0.0, a_max=1.0)
 
 
+def test_the_trajectory_stays_inside_its_bounding_box():
+    """Waypoints along the box's edges with sharp turns: the spline overshoots out of the box until
+    midpoints are inserted (a geofence is built from the corridor, so this decides whether it flies)."""
+    checker = ClearanceChecker(np.zeros((40, 24, 24), bool), 0.125)
+    box = Box((0.5, 0.5, 0.3), (3.5, 2.5, 2.6))
+    wp = np.array([[0.6, 0.5, 0.4], [3.5, 0.5, 0.4], [3.5, 2.5, 0.4], [0.6, 2.5, 2.6]])
+    t = np.linspace(0.0, 1.0, 4001)
+    loose = fit_trajectory(wp, v_max=0.5, a_max=1.0, checker=checker)
+    assert not box.contains(loose.position(t * loose.duration)).all()
+    tight = fit_trajectory(wp, v_max=0.5, a_max=1.0, checker=checker, bounds=box)
+    grown = Box(tuple(np.subtract(box.lo, 0.125 / 8)), tuple(np.add(box.hi, 0.125 / 8)))
+    assert grown.contains(tight.position(t * tight.duration)).all() and len(tight.waypoints) > len(wp)
+    with pytest.raises(PlanningError, match="itself unsafe"):
+        fit_trajectory(wp + [0.0, -0.1, 0.0], v_max=0.5, a_max=1.0, checker=checker, bounds=box)
+
+
 def test_poly4d_reproduces_trajectory(tower_plan):
     plan, *_ = tower_plan
     traj = plan.trajectory

@@ -194,7 +194,7 @@ def test_bidirectional_with_one_half_starting_late(late, monkeypatch, make_field
     waited: list[bool] = []
 
     def ordered(*args):
-        if args[4] >= 0:  # a one-way search
+        if args[5] >= 0:  # a one-way search
             return real(*args)
         if args[-1] == late:  # the half held back starts once the other has returned
             waited.append(other_done.wait(timeout=60))
@@ -222,8 +222,8 @@ def test_bidirectional_falls_back_when_uncertified(monkeypatch, make_field):
 
     def low_floors(*args):
         out = real(*args)
-        modes.append(args[4] < 0)
-        return (0.0, out[1]) if args[4] < 0 else out
+        modes.append(args[5] < 0)
+        return (0.0, out[1]) if args[5] < 0 else out
 
     monkeypatch.setattr(_kernels, "dial_sweep", low_floors)
     cost = make_field((12, 10, 6), 32)

@@ -2,8 +2,11 @@
 
 One flight (:meth:`SimBackend.fly`)
 
-1. The plan is checked against its geofence (:class:`~windplan.flight.geofence.Geofence`);
-   a plan that leaves it raises :class:`~windplan.flight.errors.FlightError` and nothing flies.
+1. The plan is checked against its geofence (:meth:`~windplan.flight.geofence.Geofence.check_plan`,
+   trajectory and Poly4D pieces); a plan that leaves it raises
+   :class:`~windplan.flight.errors.FlightError` and nothing flies. The vehicle flies the plan's
+   :attr:`~windplan.planning.Plan.reference`: its Poly4D pieces when it has them, as a
+   Crazyflie's high-level commander does, else the spline.
 2. The vehicle starts at rest at the plan's start with hover rotor speeds and hovers there
    in the wind for ``settle_s`` (real flights hover before starting; the position integral
    takes up the steady drag), at negative times; ``t = 0`` is the start of the trajectory.
@@ -49,6 +52,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from windplan.flight.backend import log_clock, resample, resample_attitude
+from windplan.flight.dynamics import rotation_matrix
 from windplan.flight.errors import FlightError
 from windplan.flight.geofence import Geofence
 from windplan.flight.log import FlightLog
@@ -74,6 +78,8 @@ LANDING_GRACE_S = 5.0
 #: Rim samples are this close [m] to the circle between them (the chord's sag), so that a rim
 #: point turning with the vehicle cannot fake a new touch within the hysteresis.
 RIM_SAG_M = 0.001
+#: Vehicle dynamics engines: rotorpy's own code, or the same equations compiled (windplan.flight.dynamics).
+ENGINES = ("rotorpy", "compiled")
 #: The fail-safe descent accelerates to its speed at this rate [m/s^2] (the planner's default a_max).
 LANDING_ACCELERATION_M_S2 = 1.0
 
@@ -189,8 +195,11 @@ class ContactMonitor:
 
     def update(self, t: float, position: np.ndarray, rotation: np.ndarray, *, floor: bool = True) -> list[dict[str, Any]]:
         """``contact`` events of the touches that begin at this state (``floor=False`` ignores the floor)."""
+        return self._transition(t, position, self.clearances(position, rotation), floor)
+
+    def _transition(self, t: float, position: np.ndarray, clearances: dict[str, float], floor: bool) -> list[dict[str, Any]]:
         events = []
-        for what, clearance in self.clearances(position, rotation).items():
+        for what, clearance in clearances.items():
             if what == "floor" and not floor:
                 continue
             if not self.touching[what] and clearance < 0:
@@ -198,6 +207,18 @@ class ContactMonitor:
                 events.append({"t": float(t), "kind": "contact", "detail": what, "position": np.asarray(position, float).tolist()})
             elif self.touching[what] and clearance > CONTACT_RELEASE_M:
                 self.touching[what] = False
+        return events
+
+    def replay(self, t: np.ndarray, positions: np.ndarray, rotations: np.ndarray) -> list[dict[str, Any]]:
+        """The events :meth:`update` gives for states ``(n, 3)`` positions and ``(n, 3, 3)`` rotations at
+        times ``t`` ``(n,)`` one after the other, with the clearances computed in one vectorised pass."""
+        pts = positions[:, None, :] + np.einsum("kj,nij->nki", self.body_points, rotations)  # (n, points, 3)
+        building = self.checker.distance(pts.reshape(-1, 3)).reshape(len(t), -1).min(axis=1)
+        floor = pts[:, :, 2].min(axis=1) - self.floor
+        events = []
+        for i in range(len(t)):
+            events += self._transition(t[i], positions[i], {"building": float(building[i]), "floor": float(floor[i])},
+                                       True)
         return events
 
 
@@ -243,6 +264,11 @@ class SimBackend:
         Fault injection: tracking is lost at this trajectory time [s]; None (default) never.
     wind_source
         Free text naming the wind (file, scenario), stored in the log's metadata.
+    engine
+        ``"rotorpy"`` (default): rotorpy's ``Multirotor.step`` and ``SE3Control``;
+        ``"compiled"``: the same equations and RK45 step compiled with numba
+        (:mod:`windplan.flight.dynamics`, checked against rotorpy in the tests), for studies of
+        many flights.
     """
 
     name = "sim"
@@ -268,6 +294,7 @@ class SimBackend:
         landing_speed_m_s: float = 0.3,
         tracking_lost_at_s: float | None = None,
         wind_source: str = "cfd",
+        engine: str = "rotorpy",
     ) -> None:
         self.sim_rate_hz = _number("sim_rate_hz", sim_rate_hz, strict=True)
         self.log_rate_hz = _number("log_rate_hz", log_rate_hz, strict=True)
@@ -283,6 +310,9 @@ class SimBackend:
         self.landing_speed_m_s = _number("landing_speed_m_s", landing_speed_m_s, strict=True)
         self.tracking_lost_at_s = None if tracking_lost_at_s is None else _number("tracking_lost_at_s", tracking_lost_at_s)
         self.wind_source = str(wind_source)
+        if engine not in ENGINES:
+            raise FlightError(f"unknown sim engine {engine!r}; choose one of {list(ENGINES)}")
+        self.engine = str(engine)
         self.wind = CfdWind(fields, dx, origin, occupancy=occupancy, turbulence=turbulence,
                             length_scale_m=length_scale_m, max_length_scale_m=max_length_scale_m)
         self.dx, self.origin = _check_grid(dx, origin)
@@ -295,10 +325,19 @@ class SimBackend:
         hover = math.sqrt(params["mass"] * 9.81 / (params["num_rotors"] * params["k_eta"]))
         state = {"x": start.copy(), "v": np.zeros(3), "q": np.array([0.0, 0.0, 0.0, 1.0]), "w": np.zeros(3),
                  "wind": np.zeros(3), "rotor_speeds": np.full(params["num_rotors"], hover)}
+        se3 = self._rp["SE3Control"](params)
+        if self.engine == "compiled":
+            from windplan.flight.dynamics import CompiledMultirotor, CompiledSE3Control
+
+            return CompiledMultirotor(params), state, IntegralSE3Control(CompiledSE3Control(se3), self.position_ki,
+                                                                         self.integral_limit)
+        # RK45 as rotorpy's default, started at the full step: rotorpy would pick the first step
+        # by scipy's heuristic each step (two extra evaluations of the dynamics), which the error
+        # control then takes back to the step anyway (bit-identical flights, 8 % less CPU measured)
         vehicle = self._rp["Multirotor"](params, initial_state=copy.deepcopy(state),
-                                         control_abstraction="cmd_motor_speeds", aero=True)
-        control = IntegralSE3Control(self._rp["SE3Control"](params), self.position_ki, self.integral_limit)
-        return vehicle, state, control
+                                         control_abstraction="cmd_motor_speeds", aero=True,
+                                         integrator_kwargs={"method": "RK45", "first_step": 1.0 / self.sim_rate_hz})
+        return vehicle, state, IntegralSE3Control(se3, self.position_ki, self.integral_limit)
 
     @staticmethod
     def _hover(vehicle: Any, state: dict[str, np.ndarray], wind: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -336,6 +375,33 @@ class SimBackend:
         return {"x": p0 - np.array([0.0, 0.0, dz]), "x_dot": np.array([0.0, 0.0, -vz]),
                 "x_ddot": np.array([0.0, 0.0, -az]), "x_dddot": np.zeros(3), "x_ddddot": np.zeros(3)}
 
+    def _fly_nominal(self, vehicle: Any, state: dict[str, np.ndarray], control: IntegralSE3Control, ref: np.ndarray,
+                     n_settle: int, dt: float, fence: Geofence, seed: int) -> tuple[np.ndarray, np.ndarray] | None:
+        """The whole flight in one compiled call (:func:`windplan.flight.dynamics.fly_nominal`): step times
+        and records ``(n, 13)``, or None when a fail-safe or a divergence stops it."""
+        from windplan.flight.dynamics import NOMINAL_COMPLETED, fly_nominal
+
+        n = len(ref)
+        t = (np.arange(n) - n_settle) * dt
+        lost = -1
+        if self.tracking_lost_at_s is not None:
+            hit = np.flatnonzero(t >= self.tracking_lost_at_s - 1e-12)
+            lost = int(hit[0]) if hit.size else -1
+        wind = self.wind
+        normals = np.random.default_rng(int(seed)).standard_normal((n, 3))  # CfdWind's draws, in its order
+        s0 = np.concatenate([state["x"], state["v"], state["q"], state["w"], np.zeros(3), state["rotor_speeds"]])
+        se3 = control.controller
+        records, steps, outcome = fly_nominal(
+            s0.astype(np.float64), control.integral.astype(np.float64), np.ascontiguousarray(ref), int(n_settle),
+            float(dt), control.ki, control._bound, se3._gains, se3._mass, se3._g, se3._k_eta, se3._inertia,
+            se3._tm_to_f, vehicle._p, vehicle._geometry, vehicle._directions, vehicle._inv_inertia,
+            *vehicle._tableau, wind._grid, wind.origin, wind.dx, wind.turbulence,
+            -1.0 if wind.length_scale_m is None else wind.length_scale_m, wind.max_length_scale_m, normals,
+            np.asarray(fence.box.lo, float), np.asarray(fence.box.hi, float), lost)
+        if outcome != NOMINAL_COMPLETED:
+            return None
+        return t[:steps], records
+
     def _failsafe_reason(self, t: float, x: np.ndarray, fence: Geofence) -> tuple[str, str] | None:
         """Event kind and detail of a fail-safe that triggers at time ``t`` and position ``x``, or None."""
         if self.tracking_lost_at_s is not None and t >= self.tracking_lost_at_s - 1e-12:
@@ -358,7 +424,7 @@ class SimBackend:
         fence.check_plan(plan)
         if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
             raise FlightError(f"seed must be an integer >= 0, got {seed!r}")
-        traj = plan.trajectory
+        traj = plan.reference
         dt = 1.0 / self.sim_rate_hz
         n_settle = round(self.settle_s * self.sim_rate_hz)
         n_traj = math.ceil(traj.duration * self.sim_rate_hz - 1e-9)
@@ -384,10 +450,17 @@ class SimBackend:
         completed = False
         wall0 = time.perf_counter()
         k = -n_settle
-        while True:
+        if self.engine == "compiled":
+            nominal = self._fly_nominal(vehicle, state, control, np.stack(ref[:3], axis=1), n_settle, dt, fence, seed)
+            if nominal is not None:  # else a fail-safe triggers: fly it step by step below, where they live
+                rec_t, rec = nominal
+                rots = np.stack([rotation_matrix(q) for q in rec[:, 6:10]])
+                events = contacts.replay(rec_t, rec[:, 0:3], rots)
+                completed = True
+        while not completed:
             t = k * dt
             x = state["x"]
-            rot = Rotation.from_quat(state["q"]).as_matrix()
+            rot = rotation_matrix(np.asarray(state["q"], dtype=np.float64))
             state["wind"] = self.wind.update(t, x)
             rec_t.append(t)
             rec.append(np.concatenate([x, state["v"], state["q"], state["w"]]))
@@ -443,6 +516,7 @@ class SimBackend:
             "tracking_lost_at_s": self.tracking_lost_at_s, "landing_speed_m_s": self.landing_speed_m_s,
             "completed": completed, "failsafe": failsafe_kind, "failsafe_t": t_fs,
             "simulated_s": float(rec_t[-1] - rec_t[0]), "wall_s": wall,
+            "reference": "poly4d" if plan.poly4d else "spline", "engine": self.engine,
         }
         return FlightLog(t=t_log, position=position, velocity=velocity, attitude=attitude, angular_velocity=rates,
                          target=traj.position(t_log), events=events, meta=meta)

@@ -19,7 +19,7 @@ from scipy.interpolate import BSpline
 from windplan.errors import plain
 from windplan.files import atomic_path
 from windplan.geometry.scene import Box
-from windplan.planning.crazyflie import Poly4DPiece, fit_poly4d
+from windplan.planning.crazyflie import PieceTrajectory, Poly4DPiece, fit_poly4d
 from windplan.planning.errors import PlanningError
 from windplan.planning.safety import ClearanceChecker
 from windplan.planning.search import PathResult, find_path, path_cost, polyline_cost
@@ -75,6 +75,12 @@ class Plan:
     weights: dict[str, float] | None = None
     source: dict[str, Any] = field(default_factory=dict)
     limits: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def reference(self) -> Trajectory | PieceTrajectory:
+        """What a vehicle is commanded to fly: the Poly4D pieces when the plan has them (a Crazyflie
+        flies those), else the spline. Every flight backend flies and scores against this."""
+        return PieceTrajectory(tuple(self.poly4d)) if self.poly4d else self.trajectory
 
     # --- files ---------------------------------------------------------------------------
     def to_dict(self, sample_dt: float = 0.1) -> dict[str, Any]:
@@ -206,6 +212,7 @@ def plan_flight(
     poly4d_error_m: float | None = 0.02,
     weights: dict[str, float] | None = None,
     source: dict[str, Any] | None = None,
+    variation: np.ndarray | None = None,
 ) -> Plan:
     """Search, shortcut, fit a trajectory and Crazyflie pieces: the whole planning stage.
 
@@ -224,7 +231,8 @@ def plan_flight(
     clearance_m
         Clearance radius [m] from buildings and the floor: the search avoids cells whose
         centre is closer than ``clearance_m + dx / 2``, and waypoints and trajectory samples
-        keep ``clearance_m`` (see :class:`~windplan.planning.safety.ClearanceChecker`).
+        keep ``clearance_m`` (see :class:`~windplan.planning.safety.ClearanceChecker`); the
+        trajectory also stays inside the ``corridor`` (within ``dx / 8``: a geofence is built from it).
     v_max, a_max
         Speed [m/s] and acceleration [m/s^2] limits of the trajectory.
     shortcut_tol
@@ -233,6 +241,10 @@ def plan_flight(
         Tolerance [m] of the Crazyflie pieces; None skips fitting them.
     weights, source
         Provenance stored in the plan.
+    variation
+        Optional per-edge term ``(m, nx, ny, nz)`` of the cost: a step ``u -> v`` costs
+        ``|V(v) - V(u)|`` more (:func:`~windplan.planning.search.find_path`). The search,
+        the shortcutting and the recorded costs all use it.
 
     Returns
     -------
@@ -246,15 +258,15 @@ def plan_flight(
         if p.shape == (3,) and np.all(np.isfinite(p)) and not checker.safe(p[None])[0]:
             raise PlanningError(f"{name} {plain(p)} is inside a building or within {plain(clearance_m)} m of one or "
                                 f"the floor")
-    res: PathResult = find_path(search_cost, p0, p1, dx=dx, origin=origin, corridor=corridor)
+    res: PathResult = find_path(search_cost, p0, p1, dx=dx, origin=origin, corridor=corridor, variation=variation)
     dense = np.vstack([p0, res.points[1:-1], p1]) if len(res.points) > 1 else np.vstack([p0, p1])
-    waypoints = shortcut(dense, checker, cost, rel_tol=shortcut_tol)
-    traj = fit_trajectory(waypoints, v_max=v_max, a_max=a_max, checker=checker)
-    kw = {"dx": dx, "origin": origin}
-    _t, pos = traj.sample(max(traj.duration / 4000, dx / (8 * v_max)))
+    waypoints = shortcut(dense, checker, cost, rel_tol=shortcut_tol, variation=variation)
+    traj = fit_trajectory(waypoints, v_max=v_max, a_max=a_max, checker=checker, bounds=corridor)
+    kw = {"dx": dx, "origin": origin, "variation": variation}
+    _, pos = traj.sample(max(traj.duration / 4000, dx / (8 * v_max)))
     costs = {
         "grid_path": res.cost,
-        "grid_path_on_cost": path_cost(cost, res.cells, dx=dx),
+        "grid_path_on_cost": path_cost(cost, res.cells, dx=dx, variation=variation),
         "waypoints": polyline_cost(cost, waypoints, **kw),
         "trajectory": polyline_cost(cost, pos, **kw),
         "search_seconds": res.seconds,

@@ -5,9 +5,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy import ndimage
 
 from windplan.conventions import cell_index
+from windplan.geometry.interpolate import trilinear
 from windplan.geometry.sdf import signed_distance
 from windplan.planning.errors import PlanningError
 
@@ -57,9 +57,7 @@ class ClearanceChecker:
 
     def distance(self, points: np.ndarray) -> np.ndarray:
         """Interpolated distance [m] of ``points`` ``(n, 3)`` to the nearest building face (< 0 inside)."""
-        p = np.atleast_2d(np.asarray(points, dtype=float))
-        coords = ((p - self.origin) / self.dx - 0.5).T
-        return ndimage.map_coordinates(self.sdf, coords, order=1, mode="nearest")
+        return trilinear(self.sdf, np.atleast_2d(np.asarray(points, dtype=float)), self.origin, self.dx)
 
     def safe(self, points: np.ndarray, margin: float = 0.0) -> np.ndarray:
         """Boolean ``(n,)``: which of ``points`` ``(n, 3)`` [m] are safe (see the class docstring).

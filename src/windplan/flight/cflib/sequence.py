@@ -24,7 +24,6 @@ from windplan.planning.crazyflie import (
     PIECE_BYTES,
     TRAJECTORY_MEMORY_BYTES,
     Poly4DPiece,
-    evaluate_poly4d,
 )
 
 EXT_QUAT_STD_DEV = 0.06  # [rad] locSrv.extQuatStdDev: the firmware default trusts mocap attitude too much
@@ -80,15 +79,8 @@ def preflight(plan: Plan, options: CflibOptions) -> Preflight:
                           f"more than the Crazyflie's {TRAJECTORY_MEMORY_BYTES}-byte trajectory memory "
                           f"({MAX_PIECES} pieces); re-plan with a looser poly4d_error_m")
     fence = Geofence.for_plan(plan, options.geofence_margin_m)
-    fence.check_plan(plan)
+    fence.check_plan(plan)  # the trajectory and the pieces, as every backend checks them
     duration = float(sum(np.float32(p.duration) for p in pieces))
-    t = np.linspace(0.0, duration, max(2, int(duration / 0.01) + 1))
-    excess = fence.excess(evaluate_poly4d(pieces, t))
-    if excess.max() > 0:
-        i = int(np.argmax(excess))
-        raise FlightError(f"the plan's Poly4D pieces (what the Crazyflie flies) leave the geofence "
-                          f"{fence.box} by {excess[i]:.3f} m at t={t[i]:.2f} s; "
-                          f"refusing to fly")
     lo = np.array(fence.box.lo, dtype=float)
     lo[2] = min(lo[2], float(plan.origin[2]) - GROUND_CLEARANCE_M)
     ground_fence = Geofence(Box(tuple(lo.tolist()), tuple(fence.box.hi)))
