@@ -75,6 +75,7 @@ import numpy as np
 from scipy import ndimage
 
 from windplan.challenge.turbulence import ESCUDIER_CAP, eddy_time_scale, mixing_length
+from windplan.files import atomic_path
 from windplan.geometry.sdf import signed_distance
 
 GRAVITY = 9.81  # [m/s^2]
@@ -306,10 +307,8 @@ class Calibration:
         """Write the versioned JSON (atomically: a half-written file never replaces a good one)."""
         data = {"format": CALIBRATION_FORMAT, "version": CALIBRATION_VERSION, "vehicle": self.vehicle.as_dict(),
                 "coefficients": self.coefficients.as_dict(), "provenance": self.provenance}
-        tmp = f"{os.fspath(path)}.tmp"
-        with open(tmp, "w", encoding="utf-8") as fh:
-            json.dump(data, fh, indent=1)
-        os.replace(tmp, path)
+        with atomic_path(path) as tmp:
+            tmp.write_text(json.dumps(data, indent=1) + "\n", encoding="utf-8")
 
 
 def load_calibration(path: str | os.PathLike[str], vehicle: VehicleModel | None = None) -> Calibration:
