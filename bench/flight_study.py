@@ -130,6 +130,11 @@ def calibrate(args: argparse.Namespace) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
+    import logging
+
+    logging.basicConfig(level=logging.WARNING, format="%(message)s")
+    logging.getLogger("windplan").setLevel(logging.INFO)
+
     from windplan.tasks.study import StudyError
 
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])

@@ -14,5 +14,6 @@ integral_limit_m_s2: [6.0, 6.0, 4.0]   # [m/s^2] anti-windup clamp of the integr
 settle_s: 2.0               # [s] hover at the start in the wind before the trajectory starts
 landing_speed_m_s: 0.3      # [m/s] fail-safe descent speed
 tracking_lost_at_s: null    # [s] fault injection: tracking lost at this time, the vehicle lands
+engine: rotorpy              # rotorpy (the reference) | compiled: the same equations compiled with numba, ~10x faster
 log_rate_hz: ${log_rate_hz}
 geofence_margin_m: ${geofence_margin_m}

@@ -115,7 +115,11 @@ def _record(mission, naive, plan, *, time=(10.0, 11.0), contacts=(0, 0)):
 def test_the_summary_is_the_paired_statistics_of_the_missions():
     records = [_record(0, 0.10, 0.05), _record(1, 0.20, 0.10), _record(2, 0.10, 0.12, contacts=(0, 1)),
                _record(3, 0.30, 0.15)]
+    blown = _record(4, 0.01, 0.01)
+    blown["plans"]["naive"]["flights"][0]["completed"] = False  # a fail-safe: not a pair, but counted
+    records.append(blown)
     s = summarise_study(records, {"g": ["a"]})["g"]["vehicle_cfd"]
+    assert (s["failed"], s["naive_failed"], s["refused"]) == (0, 1, 0)
     assert s["missions"] == 4 and s["win_rate"] == 0.75 and s["contacts"] == 1 and s["naive_contacts"] == 0
     assert s["mean_difference_m"] == pytest.approx(np.mean([-0.05, -0.10, 0.02, -0.15]))
     assert s["relative_change"] == pytest.approx(0.42 / 0.70 - 1)

@@ -400,8 +400,18 @@ def paired_rows(records: Iterable[dict[str, Any]], label: str, random_only: bool
     return np.asarray(rows, float).reshape(-1, 2, 4)
 
 
+def _failed(plan: dict[str, Any] | None) -> bool:
+    """A plan that was flown and did not complete every flight (a fail-safe: geofence, lost tracking)."""
+    return plan is not None and "error" not in plan and not all(f["completed"] for f in plan["flights"])
+
+
 def summarise_study(records: list[dict[str, Any]], groups: dict[str, Sequence[str]]) -> dict[str, Any]:
-    """Per group of scenes and plan: means, win rate vs naive, paired difference with its 95 % interval."""
+    """Per group of scenes and plan: means, win rate vs naive, paired difference with its 95 % interval.
+
+    The paired statistics are over the missions where both plans completed every flight;
+    ``failed`` and ``naive_failed`` count the missions where a fail-safe ended a flight (the
+    geofence, the corridor grown by its margin) and ``refused`` those the planner refused.
+    """
     out: dict[str, Any] = {}
     labels = [p[0] for p in PLANS if any(p[0] in r["plans"] for r in records)]
     for group, names in groups.items():
@@ -415,9 +425,12 @@ def summarise_study(records: list[dict[str, Any]], groups: dict[str, Sequence[st
                 continue
             naive, plan = rows[:, 0], rows[:, 1]
             diff = plan[:, 0] - naive[:, 0]
-            refused = sum(1 for r in rs if r["mission"] != "default" and "error" in r["plans"].get(label, {}))
+            randoms = [r for r in rs if r["mission"] != "default"]
+            refused = sum(1 for r in randoms if "error" in r["plans"].get(label, {}))
             res[label] = {
                 "missions": len(rows), "refused": refused,
+                "failed": sum(1 for r in randoms if _failed(r["plans"].get(label))),
+                "naive_failed": sum(1 for r in randoms if _failed(r["plans"].get("naive"))),
                 "naive_mean_displacement_m": float(naive[:, 0].mean()),
                 "mean_displacement_m": float(plan[:, 0].mean()),
                 "relative_change": float(plan[:, 0].mean() / naive[:, 0].mean() - 1.0),
@@ -446,8 +459,9 @@ def summarise_study(records: list[dict[str, Any]], groups: dict[str, Sequence[st
 def markdown(summary: dict[str, Any]) -> str:
     """The study's tables: paired results per scene group, then the scenarios' default missions."""
     lines = [("| scenes | plan | missions | mean displacement [cm] (naive) | change | paired diff [cm] (95 % CI) "
-             "| win rate | mean abs(omega) [rad/s] (naive) | contacts (naive) | flight time [s] (naive) |"),
-             "|---|---|---|---|---|---|---|---|---|---|"]
+             "| win rate | mean abs(omega) [rad/s] (naive) | contacts (naive) | flight time [s] (naive) "
+              "| fail-safes (naive) |"),
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
     for group, res in summary.items():
         if group == "default_missions":
             continue
@@ -461,10 +475,10 @@ def markdown(summary: dict[str, Any]) -> str:
                 f"| {100 * s['mean_difference_m']:+.2f} ({100 * lo:+.2f}, {100 * hi:+.2f}) | {100 * s['win_rate']:.0f} % "
                 f"| {s['mean_angular_velocity_rad_s']:.3f} ({s['naive_mean_angular_velocity_rad_s']:.3f}) "
                 f"| {s['contacts']} ({s['naive_contacts']}) | {s['mean_flight_time_s']:.1f} "
-                f"({s['naive_mean_flight_time_s']:.1f}) |")
+                f"({s['naive_mean_flight_time_s']:.1f}) | {s['failed']} ({s['naive_failed']}) |")
         if res.get("surrogate_keeps") is not None:
             lines.append(f"| {group} | surrogate keeps | | {100 * res['surrogate_keeps']:.0f} % of the vehicle CFD "
-                         f"plans' improvement | | | | | | |")
+                         f"plans' improvement | | | | | | | |")
     if summary.get("default_missions"):
         lines += ["", "| scenario default mission | plan | mean displacement [cm] | trials | contacts | naive / plan |",
                   "|---|---|---|---|---|---|"]
