@@ -10,7 +10,7 @@ name: ${scenario.family}-${scenario.scale}-s${scenario.seed}
 dx: 0.125             # [m]: the scale's spacing (procedural scenes are built on their scale's grid)
 wind_from_deg: 270
 speed: 5.0
-checkpoint: ${paths.data_dir}/models/surrogate_cpu_small.pt   # tunnel scale; at city scale pass checkpoint=<4 m model>
+checkpoint: ${paths.data_dir}/models/surrogate_tunnel.pt   # tunnel scale; at city scale pass checkpoint=<4 m model>
 checkpoint_train: python train.py experiment=tunnel
 # The tunnel corridor of scenario 1: 0.5 m clear of the walls and the fans, 0.3 m above the floor.
 corridor:

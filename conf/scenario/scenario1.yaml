@@ -5,7 +5,7 @@ name: scenario1
 dx: 0.125             # [m]: 40 x 24 x 24 cells over the 5 m x 3 m x 3 m domain (see PLANNING_DX)
 wind_from_deg: 270    # the fan array blows along +x
 speed: 5.0            # [m/s], the paper's test speed
-checkpoint: ${paths.data_dir}/models/surrogate_cpu_small.pt   # the 0.125 m wind-tunnel surrogate (model card in README.md)
+checkpoint: ${paths.data_dir}/models/surrogate_tunnel.pt   # the 0.125 m wind-tunnel surrogate (model card in docs/surrogate.md)
 checkpoint_train: python train.py experiment=tunnel
 # Allowed flight box [m]: 0.5 m clear of the side walls and the fans, 0.3 m above the floor,
 # 0.4 m below the ceiling, and ending 0.85 m behind the lower block.

@@ -5,7 +5,7 @@ name: scenario2
 dx: 0.125             # [m]: 40 x 24 x 24 cells (see windtunnel.PLANNING_DX)
 wind_from_deg: 270
 speed: 5.0
-checkpoint: ${paths.data_dir}/models/surrogate_cpu_small.pt   # the 0.125 m wind-tunnel surrogate (model card in README.md)
+checkpoint: ${paths.data_dir}/models/surrogate_tunnel.pt   # the 0.125 m wind-tunnel surrogate (model card in docs/surrogate.md)
 checkpoint_train: python train.py experiment=tunnel
 # Along the outermost edge of the cylinders: the box holds the outer half of the y = 2.1 m
 # row and the whole y = 2.4 m row, below the cylinder tops, so a path must thread their wakes.

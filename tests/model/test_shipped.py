@@ -1,4 +1,4 @@
-"""The shipped surrogate (data/models/surrogate_cpu_small.pt) loads safely and serves the tunnel scenes."""
+"""The shipped surrogate (data/models/surrogate_tunnel.pt) loads safely and serves the tunnel scenes."""
 
 from pathlib import Path
 
@@ -10,7 +10,7 @@ from windplan.geometry.windtunnel import scenario1
 from windplan.model import load_surrogate
 
 DATA = Path(__file__).resolve().parents[2] / "data"
-SHIPPED = DATA / "models" / "surrogate_cpu_small.pt"
+SHIPPED = DATA / "models" / "surrogate_tunnel.pt"
 pytestmark = pytest.mark.skipif(not SHIPPED.exists(), reason="no shipped surrogate in data/models")
 
 

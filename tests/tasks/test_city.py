@@ -50,7 +50,7 @@ def test_city_scenarios_name_the_city_model_and_the_paper_footprint():
         assert Path(cfg.checkpoint).name == "surrogate_city.pt" and cfg.source is None
         assert list(cfg.scenario.shape) == [256, 256, 32] and cfg.scenario.dx == 4.0 and cfg.scenario.clip
         assert cfg.scenario.footprint == 500.0
-    assert Path(_compose(["paths.output_dir=unused"]).checkpoint).name == "surrogate_cpu_small.pt"
+    assert Path(_compose(["paths.output_dir=unused"]).checkpoint).name == "surrogate_tunnel.pt"
 
 
 def test_helsinki_plans_with_the_city_surrogate_by_default(tmp_path, tile, trained_checkpoint):

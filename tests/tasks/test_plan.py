@@ -177,7 +177,7 @@ def test_naive_plan_over_a_real_osm_tile(tmp_path):
     assert plan.poly4d == [] and not (tmp_path / "plan_naive.poly4d").exists()  # no Crazyflie export at city scale
 
 
-SHIPPED = CONF_DIR.parent / "data" / "models" / "surrogate_cpu_small.pt"
+SHIPPED = CONF_DIR.parent / "data" / "models" / "surrogate_tunnel.pt"
 
 
 @pytest.mark.skipif(not SHIPPED.exists(), reason="no shipped surrogate in data/models")
