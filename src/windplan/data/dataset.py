@@ -21,7 +21,7 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset
 
-from windplan.cfd.shards import ARRAYS, SAMPLE_ATTRS, ShardError, check_header, list_shards, read_group
+from windplan.cfd.shards import ARRAYS, SAMPLE_ATTRS, Sample, ShardError, check_header, list_shards, read_group
 from windplan.data.errors import DataError
 from windplan.data.frames import model_frame_sample
 from windplan.data.transforms import fit_grid, mirror_y
@@ -181,6 +181,23 @@ class _Handles:
         return {"_pid": -1, "_files": {}}
 
 
+def read_sample(ref: SampleRef, handles: _Handles | None = None) -> Sample:
+    """Read one sample as stored, in the world frame (only its group, not the whole shard).
+
+    Raises :class:`ShardError` naming the shard and the sample if its arrays are missing or
+    hold NaN/Inf.
+    """
+    import h5py
+
+    own = handles is None
+    f = h5py.File(ref.shard, "r") if own else handles.get(ref.shard)
+    try:
+        return read_group(f["samples"][ref.sample_id], where=f" in {ref.shard}")
+    finally:
+        if own:
+            f.close()
+
+
 def read_model_frame(ref: SampleRef, handles: _Handles | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Read one sample and return ``(sdf, fields, fluid)`` in the model frame, unpadded.
 
@@ -188,15 +205,7 @@ def read_model_frame(ref: SampleRef, handles: _Handles | None = None) -> tuple[n
     :func:`windplan.data.frames.model_frame_sample`. Raises :class:`ShardError` naming
     the shard and the sample if its arrays are missing or hold NaN/Inf.
     """
-    import h5py
-
-    own = handles is None
-    f = h5py.File(ref.shard, "r") if own else handles.get(ref.shard)
-    try:
-        sample = read_group(f["samples"][ref.sample_id], where=f" in {ref.shard}")
-    finally:
-        if own:
-            f.close()
+    sample = read_sample(ref, handles)
     return model_frame_sample(sample.occupancy, sample.sdf, sample.fields, ref.dx, ref.origin, ref.wind_from_deg)
 
 
