@@ -39,7 +39,7 @@ STUDY_SCENES = ["scenario1", "scenario2", "courtyards-tunnel-s1000", "staggered-
 CALIBRATION_SCENES = ["blocks-tunnel-s2000", "towers-tunnel-s2000", "canyons-tunnel-s2000", "cylinders-tunnel-s2000",
                       "mixed-tunnel-s2000"]
 #: Candidate coefficients of the calibration (the others stay at their first-principles values).
-GRID = {"smoothing": [0.5, 1.0, 2.0], "time_weight_m": [0.01, 0.03, 0.1], "contact_weight_m_s": [0.0, 0.05, 0.2]}
+GRID = {"smoothing": [0.0, 0.25, 0.5], "time_weight_m": [0.003, 0.01, 0.03], "contact_weight_m_s": [0.0, 0.05, 0.2]}
 
 
 def _paper_weights():

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from windplan.planning.errors import PlanningError
-from windplan.planning.trajectory import Trajectory
+from windplan.planning.trajectory import TimedCurve, Trajectory
 
 PIECE_BYTES = 4 * (4 * 8 + 1)
 TRAJECTORY_MEMORY_BYTES = 4096
@@ -95,47 +95,24 @@ def evaluate_poly4d(pieces: list[Poly4DPiece], t: np.ndarray, order: int = 0) ->
 
 
 @dataclass(frozen=True)
-class PieceTrajectory:
-    """Poly4D pieces flown one after the other, with the interface of a
-    :class:`~windplan.planning.trajectory.Trajectory` (what a Crazyflie's high-level commander flies).
+class PieceTrajectory(TimedCurve):
+    """Poly4D pieces flown one after the other, a :class:`~windplan.planning.trajectory.TimedCurve`
+    (what a Crazyflie's high-level commander flies).
 
     Positions and derivatives come from the stored float32 coefficients
     (:func:`evaluate_poly4d`); outside ``[0, duration]`` the vehicle is at rest at an end point.
     """
 
     pieces: tuple[Poly4DPiece, ...]
+    max_order = 7  # degree-7 polynomials
 
     @property
     def duration(self) -> float:
         """Flight time [s]: the sum of the pieces' durations."""
         return float(sum(p.duration for p in self.pieces))
 
-    def derivative(self, t: float | np.ndarray, order: int) -> np.ndarray:
-        """``order``-th time derivative at ``t`` [s], shape ``(..., 3)`` (0: position [m], ..., 4: snap)."""
-        if not 0 <= order <= 7:
-            raise PlanningError(f"a Poly4D piece has derivatives of order 0..7, got {order}")
-        tt = np.asarray(t, dtype=float)
-        out = evaluate_poly4d(list(self.pieces), tt.ravel(), order).reshape(*tt.shape, 3)
-        if order > 0:
-            outside = (tt < 0.0) | (tt > self.duration)
-            out = np.where(outside[..., None], 0.0, out)
-        return out
-
-    def position(self, t: float | np.ndarray) -> np.ndarray:
-        """Position [m], ``(..., 3)``."""
-        return self.derivative(t, 0)
-
-    def velocity(self, t: float | np.ndarray) -> np.ndarray:
-        """Velocity [m/s], ``(..., 3)``."""
-        return self.derivative(t, 1)
-
-    def sample(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
-        """Times ``(n,)`` [s] every ``dt`` (plus the end) and positions ``(n, 3)`` [m]."""
-        if not dt > 0:
-            raise PlanningError(f"dt must be > 0 s, got {dt!r}")
-        n = max(1, math.ceil(self.duration / dt))
-        t = np.linspace(0.0, self.duration, n + 1)
-        return t, self.position(t)
+    def _raw(self, t: np.ndarray, order: int) -> np.ndarray:
+        return evaluate_poly4d(list(self.pieces), t.ravel(), order).reshape(*t.shape, 3)
 
 
 def fit_poly4d(

@@ -38,28 +38,23 @@ from windplan.planning.safety import ClearanceChecker
 DEGREE = 5
 
 
-@dataclass(frozen=True)
-class Trajectory:
-    """A time-parametrised position curve ``p(t)`` [m], ``t`` in ``[0, duration]`` [s], yaw = 0.
+class TimedCurve:
+    """What a flight follows: a position curve ``p(t)`` [m] over ``[0, duration]`` [s], yaw = 0.
 
-    Attributes
-    ----------
-    spline
-        Vector-valued quintic :class:`scipy.interpolate.BSpline`, ``t -> (3,)``.
-    times
-        ``(m,)`` knot times [s] of the waypoints.
-    waypoints
-        ``(m, 3)`` waypoints [m] the curve passes through.
+    Subclasses give ``duration`` and ``_raw(t, order)``, the ``order``-th time derivative at
+    times inside the flight; this class adds the rest: outside ``[0, duration]`` the vehicle
+    is at rest at an end point, the named derivatives and sampling.
     """
 
-    spline: BSpline
-    times: np.ndarray
-    waypoints: np.ndarray
+    #: The highest derivative order the curve has.
+    max_order: int = DEGREE
 
     @property
     def duration(self) -> float:
-        """Flight time [s]."""
-        return float(self.times[-1])
+        raise NotImplementedError
+
+    def _raw(self, t: np.ndarray, order: int) -> np.ndarray:
+        raise NotImplementedError
 
     def derivative(self, t: float | np.ndarray, order: int) -> np.ndarray:
         """``order``-th time derivative at ``t`` [s], shape ``(..., 3)``; t is clamped to the flight.
@@ -67,11 +62,10 @@ class Trajectory:
         Order 0..4 gives position [m], velocity [m/s], acceleration [m/s^2], jerk [m/s^3],
         snap [m/s^4]. Outside ``[0, duration]`` the vehicle is at rest at an end point.
         """
-        if not 0 <= order <= DEGREE:
-            raise PlanningError(f"derivative order must be 0..{DEGREE}, got {order}")
+        if not 0 <= order <= self.max_order:
+            raise PlanningError(f"derivative order must be 0..{self.max_order}, got {order}")
         tt = np.asarray(t, dtype=float)
-        clamped = np.clip(tt, 0.0, self.duration)
-        out = self.spline(clamped, nu=order)
+        out = self._raw(np.clip(tt, 0.0, self.duration), order)
         if order > 0:
             outside = (tt < 0.0) | (tt > self.duration)
             out = np.where(outside[..., None], 0.0, out)
@@ -108,6 +102,33 @@ class Trajectory:
         n = max(1, math.ceil(self.duration / dt))
         t = np.linspace(0.0, self.duration, n + 1)
         return t, self.position(t)
+
+
+@dataclass(frozen=True)
+class Trajectory(TimedCurve):
+    """A quintic spline through waypoints (:class:`TimedCurve`).
+
+    Attributes
+    ----------
+    spline
+        Vector-valued quintic :class:`scipy.interpolate.BSpline`, ``t -> (3,)``.
+    times
+        ``(m,)`` knot times [s] of the waypoints.
+    waypoints
+        ``(m, 3)`` waypoints [m] the curve passes through.
+    """
+
+    spline: BSpline
+    times: np.ndarray
+    waypoints: np.ndarray
+
+    @property
+    def duration(self) -> float:
+        """Flight time [s]."""
+        return float(self.times[-1])
+
+    def _raw(self, t: np.ndarray, order: int) -> np.ndarray:
+        return self.spline(t, nu=order)
 
     def stretched(self, factor: float) -> Trajectory:
         """The same curve flown ``factor`` times slower (times multiplied by ``factor``)."""

@@ -541,7 +541,8 @@ def calibrate(scenes: Sequence[str], out: Path, *, vehicle: VehicleModel, inform
     table = []
     for i, coefficients in enumerate(candidates):
         spec = ChallengeSpec("vehicle", informed, Calibration(vehicle, coefficients))
-        records = run_study(scenes, out / f"candidate-{i:03d}", spec=spec, missions=missions, seed=seed, workers=workers,
+        slug = "-".join(f"{name}={getattr(coefficients, name):g}" for name in sorted(grid))
+        records = run_study(scenes, out / f"candidate-{slug}", spec=spec, missions=missions, seed=seed, workers=workers,
                             flows_dir=flows_dir, conf_dir=conf_dir, data_dir=data_dir, default_trials=0,
                             labels=("vehicle_cfd",), progress=progress)
         for r in records:
@@ -553,7 +554,8 @@ def calibrate(scenes: Sequence[str], out: Path, *, vehicle: VehicleModel, inform
                       "displacement_ratio": float(ratio), "win_rate": float(np.mean(rows[:, 1, 0] < rows[:, 0, 0])),
                       "flight_time_ratio": float(time_ratio), "contacts": int(rows[:, 1, 2].sum()),
                       "naive_contacts": int(rows[:, 0, 2].sum())})
-        log.info("candidate %d %s: displacement x%.3f, time x%.2f, contacts %d (naive %d)", i, coefficients.as_dict(),
+        log.info("candidate %d/%d %s: displacement x%.3f, time x%.2f, contacts %d (naive %d)", i + 1, len(candidates),
+                 coefficients.as_dict(),
                  ratio, time_ratio, table[-1]["contacts"], table[-1]["naive_contacts"])
     admissible = [t for t in table if t["flight_time_ratio"] <= MAX_TIME_RATIO and t["contacts"] <= t["naive_contacts"]]
     if not admissible:
