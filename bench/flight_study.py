@@ -12,8 +12,9 @@ three times, common seeds) and writes ``--out/missions.jsonl`` (one line per mis
 finishes: kill and rerun to resume), ``summary.json``, ``study.md`` and ``study.png``.
 
 ``calibrate`` does the same with vehicle-aware CFD plans for every candidate of the coefficient
-grid on ``--scenes`` (default: procedural scenes of the training families, other seeds), keeps
-the best (windplan.tasks.study) and writes ``data/calibration/<vehicle>.json``.
+grid on ``--scenes`` (default: procedural scenes of the training families, other seeds; their CFD
+is made first where missing), keeps the best (windplan.tasks.study) and writes
+``data/calibration/<vehicle>.json``: the fit and its data in one command.
 
 ``flows`` runs ``simulate.py`` for every procedural scene of both sets that has no CFD wind in
 ``--flows`` yet.
@@ -72,7 +73,7 @@ def flows(args: argparse.Namespace) -> None:
     from windplan.tasks.study import flow_path
 
     args.flows.mkdir(parents=True, exist_ok=True)
-    for name in args.scenes or [*STUDY_SCENES, *CALIBRATION_SCENES]:
+    for name in [*STUDY_SCENES, *CALIBRATION_SCENES] if args.scenes is None else args.scenes:
         target = flow_path(name, args.flows, DATA)
         if target.exists():
             print(f"{name}: {target} exists")
@@ -118,7 +119,10 @@ def calibrate(args: argparse.Namespace) -> None:
 
     vehicle = _vehicle(args.vehicle)
     t0 = time.perf_counter()
-    calibration, table = fit(args.scenes or CALIBRATION_SCENES, args.out, vehicle=vehicle, informed=_paper_weights(),
+    scenes = args.scenes or CALIBRATION_SCENES
+    flows(argparse.Namespace(scenes=[s for s in scenes if not (CONF / "scenario" / f"{s}.yaml").exists()],
+                             flows=args.flows))  # the fit's data: the training scenes' CFD, made where missing
+    calibration, table = fit(scenes, args.out, vehicle=vehicle, informed=_paper_weights(),
                              grid=GRID, missions=args.missions, seed=args.seed, workers=args.workers,
                              flows_dir=args.flows, conf_dir=CONF, data_dir=DATA)
     target = args.calibration or DATA / "calibration" / f"{args.vehicle}.json"
