@@ -1,7 +1,7 @@
 # rotorpy's Crazyflie 2.0 (rotorpy.vehicles.crazyflie_params: Foerster 2015's identification, no translational
 # lift) with the same position gains and integral as the Brushless. The simulator flies the Brushless only, so
-# no calibration ships for this one: `python bench/flight_study.py calibrate --vehicle crazyflie_2` needs a
-# simulator of it first. tests/challenge/test_vehicle.py checks these numbers against rotorpy.
+# no calibration ships for this one (`python bench/flight_study.py calibrate --vehicle crazyflie_2` refuses: it needs a
+# simulator of it first). tests/challenge/test_vehicle.py checks these numbers against rotorpy.
 name: crazyflie_2
 mass_kg: 0.03
 num_rotors: 4

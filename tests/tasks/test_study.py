@@ -151,3 +151,11 @@ def test_calibration_keeps_the_best_admissible_candidate_and_writes_a_loadable_f
     loaded = load_calibration(tmp_path / "c.json", VehicleModel())
     assert loaded.coefficients == calibration.coefficients
     assert json.loads((tmp_path / "c.json").read_text())["provenance"]["scenes"] == ["scenario1"]
+
+
+def test_only_the_vehicle_the_simulator_flies_can_be_calibrated_on_its_flights(tmp_path):
+    with pytest.raises(StudyError, match=r"vehicle 'other' is not what the simulator flies \(differs in \['mass_kg', 'name'\]\)"):
+        calibrate(["scenario1"], tmp_path / "cal", vehicle=VehicleModel(name="other", mass_kg=0.03), informed=PAPER,
+                  grid={"time_weight_m": [0.03]}, missions=1, seed=1, workers=1, flows_dir=tmp_path, conf_dir=CONF,
+                  data_dir=DATA, progress=False)
+    assert not (tmp_path / "cal").exists()

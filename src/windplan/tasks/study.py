@@ -532,6 +532,11 @@ def calibrate(scenes: Sequence[str], out: Path, *, vehicle: VehicleModel, inform
               base: VehicleCoefficients | None = None, progress: bool = True) -> tuple[Calibration, list[dict[str, Any]]]:
     """Fly every candidate of ``grid`` on the missions of the training ``scenes`` (each candidate a resumable
     study under ``out/<index>``) and return the best calibration with every candidate's score."""
+    flown = VehicleModel()  # rotorpy's Crazyflie 2.1 Brushless with the simulator's loop: what backend=sim flies
+    if vehicle != flown:
+        differ = sorted(k for k, v in vehicle.as_dict().items() if flown.as_dict().get(k) != v)
+        raise StudyError(f"vehicle {vehicle.name!r} is not what the simulator flies (differs in {differ}): its "
+                         f"flights cannot calibrate it; the simulator flies {flown.name!r} only")
     base = base or VehicleCoefficients()
     candidates = coefficient_grid(grid, base)
     naive = run_study(scenes, out / "naive", spec=ChallengeSpec("paper", informed), missions=missions, seed=seed,
