@@ -114,19 +114,19 @@ def _record(mission, naive, plan, *, time=(10.0, 11.0), contacts=(0, 0)):
 
 def test_the_summary_is_the_paired_statistics_of_the_missions():
     records = [_record(0, 0.10, 0.05), _record(1, 0.20, 0.10), _record(2, 0.10, 0.12, contacts=(0, 1)),
-               _record(3, 0.30, 0.15)]
+               _record(3, 0.30, 0.15), _record(5, 0.07, 0.07)]  # the last: the same path, a tie
     blown = _record(4, 0.01, 0.01)
     blown["plans"]["naive"]["flights"][0]["completed"] = False  # a fail-safe: not a pair, but counted
     records.append(blown)
     s = summarise_study(records, {"g": ["a"]})["g"]["vehicle_cfd"]
     assert (s["failed"], s["naive_failed"], s["refused"]) == (0, 1, 0)
-    assert s["missions"] == 4 and s["win_rate"] == 0.75 and s["contacts"] == 1 and s["naive_contacts"] == 0
-    assert s["mean_difference_m"] == pytest.approx(np.mean([-0.05, -0.10, 0.02, -0.15]))
-    assert s["relative_change"] == pytest.approx(0.42 / 0.70 - 1)
+    assert s["missions"] == 5 and s["win_rate"] == 0.6 and s["tie_rate"] == 0.2 and s["contacts"] == 1 and s["naive_contacts"] == 0
+    assert s["mean_difference_m"] == pytest.approx(np.mean([-0.05, -0.10, 0.02, -0.15, 0.0]))
+    assert s["relative_change"] == pytest.approx(0.49 / 0.77 - 1)
     assert s["flight_time_ratio"] == pytest.approx(1.1)
     lo, hi = s["difference_ci95_m"]
     assert -0.15 <= lo < s["mean_difference_m"] < hi <= 0.02
-    assert "| g | vehicle_cfd | 4 | 10.50 (17.50) | -40.0 % |" in markdown(summarise_study(records, {"g": ["a"]}))
+    assert "| g | vehicle_cfd | 5 | 9.80 (15.40) | -36.4 % |" in markdown(summarise_study(records, {"g": ["a"]}))
 
 
 def test_the_bootstrap_interval_covers_the_mean_and_shrinks_with_more_data():
@@ -159,3 +159,15 @@ def test_only_the_vehicle_the_simulator_flies_can_be_calibrated_on_its_flights(t
                   grid={"time_weight_m": [0.03]}, missions=1, seed=1, workers=1, flows_dir=tmp_path, conf_dir=CONF,
                   data_dir=DATA, progress=False)
     assert not (tmp_path / "cal").exists()
+
+
+def test_the_surrogate_share_is_stated_only_for_a_cfd_improvement_that_excludes_zero():
+    def with_surrogate(mission, naive, cfd, surrogate):
+        r = _record(mission, naive, cfd)
+        r["plans"]["vehicle_surrogate"] = _record(mission, naive, surrogate)["plans"]["vehicle_cfd"]
+        return r
+
+    clear = [with_surrogate(i, 0.10, 0.06, 0.08) for i in range(6)]
+    assert summarise_study(clear, {"g": ["a"]})["g"]["surrogate_keeps"] == pytest.approx(0.5)
+    mixed = [with_surrogate(0, 0.10, 0.06, 0.08), with_surrogate(1, 0.10, 0.13, 0.08)]  # CFD gain not significant
+    assert summarise_study(mixed, {"g": ["a"]})["g"]["surrogate_keeps"] is None

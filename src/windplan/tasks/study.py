@@ -57,6 +57,8 @@ SCORES = ("mean_displacement_m", "mean_angular_velocity_rad_s", "accumulated_cha
 #: A calibration candidate may fly at most this much longer than the naive plans.
 MAX_TIME_RATIO = 1.25
 STUDY_FORMAT = "windplan.flight-study"
+#: Paired mean displacements closer than this [m] are a tie (the same path flown with the same seed).
+TIE_M = 1e-4
 
 
 class StudyError(TaskError):
@@ -435,7 +437,7 @@ def summarise_study(records: list[dict[str, Any]], groups: dict[str, Sequence[st
                 "mean_displacement_m": float(plan[:, 0].mean()),
                 "relative_change": float(plan[:, 0].mean() / naive[:, 0].mean() - 1.0),
                 "mean_difference_m": float(diff.mean()), "difference_ci95_m": bootstrap_mean_ci(diff),
-                "win_rate": float(np.mean(diff < 0)),
+                "win_rate": float(np.mean(diff < -TIE_M)), "tie_rate": float(np.mean(np.abs(diff) <= TIE_M)),
                 "naive_mean_angular_velocity_rad_s": float(naive[:, 1].mean()),
                 "mean_angular_velocity_rad_s": float(plan[:, 1].mean()),
                 "naive_contacts": int(naive[:, 2].sum()), "contacts": int(plan[:, 2].sum()),
@@ -443,8 +445,10 @@ def summarise_study(records: list[dict[str, Any]], groups: dict[str, Sequence[st
                 "flight_time_ratio": float(plan[:, 3].mean() / naive[:, 3].mean()),
             }
         if "vehicle_cfd" in res and "vehicle_surrogate" in res:
+            # only a CFD improvement whose interval excludes 0 has a share worth stating
             gain_cfd = -res["vehicle_cfd"]["mean_difference_m"]
-            res["surrogate_keeps"] = float(-res["vehicle_surrogate"]["mean_difference_m"] / gain_cfd) if gain_cfd else None
+            significant = res["vehicle_cfd"]["difference_ci95_m"][1] < 0
+            res["surrogate_keeps"] = float(-res["vehicle_surrogate"]["mean_difference_m"] / gain_cfd) if significant else None
         out[group] = res
     out["default_missions"] = {
         r["scene"]: {label: {"mean_displacement_m": float(np.mean([f["mean_displacement_m"] for f in p["flights"]])),
@@ -459,7 +463,7 @@ def summarise_study(records: list[dict[str, Any]], groups: dict[str, Sequence[st
 def markdown(summary: dict[str, Any]) -> str:
     """The study's tables: paired results per scene group, then the scenarios' default missions."""
     lines = [("| scenes | plan | missions | mean displacement [cm] (naive) | change | paired diff [cm] (95 % CI) "
-             "| win rate | mean abs(omega) [rad/s] (naive) | contacts (naive) | flight time [s] (naive) "
+             "| win rate (ties) | mean abs(omega) [rad/s] (naive) | contacts (naive) | flight time [s] (naive) "
               "| fail-safes (naive) |"),
              "|---|---|---|---|---|---|---|---|---|---|---|"]
     for group, res in summary.items():
@@ -472,7 +476,7 @@ def markdown(summary: dict[str, Any]) -> str:
             lines.append(
                 f"| {group} | {label} | {s['missions']} | {100 * s['mean_displacement_m']:.2f} "
                 f"({100 * s['naive_mean_displacement_m']:.2f}) | {100 * s['relative_change']:+.1f} % "
-                f"| {100 * s['mean_difference_m']:+.2f} ({100 * lo:+.2f}, {100 * hi:+.2f}) | {100 * s['win_rate']:.0f} % "
+                f"| {100 * s['mean_difference_m']:+.2f} ({100 * lo:+.2f}, {100 * hi:+.2f}) | {100 * s['win_rate']:.0f} % ({100 * s['tie_rate']:.0f} %) "
                 f"| {s['mean_angular_velocity_rad_s']:.3f} ({s['naive_mean_angular_velocity_rad_s']:.3f}) "
                 f"| {s['contacts']} ({s['naive_contacts']}) | {s['mean_flight_time_s']:.1f} "
                 f"({s['naive_mean_flight_time_s']:.1f}) | {s['failed']} ({s['naive_failed']}) |")
