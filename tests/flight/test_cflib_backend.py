@@ -199,7 +199,7 @@ def test_lost_tracking_lands_and_keeps_the_log(short_plan, monkeypatch):
     _assert_landed_early(log, fw, short_plan, "tracking_lost", cause_at=0.4)
     detail = log.events[0]["detail"]
     assert detail.startswith("no motion-capture frame of 'cf' for ") and detail.endswith("s (timeout 0.3 s)")
-    assert float(detail.split(" for ")[1].split(" s")[0]) > 0.3
+    assert float(detail.split(" for ")[1].split(" s")[0]) >= 0.3  # printed to 0.01 s: 0.302 reads "0.30"
     land_sent = next(t for t, name, _ in fw.hl if name == "land")
     assert land_sent - mocap.last_body_at >= 0.3  # the landing waited the whole tracking timeout
 
