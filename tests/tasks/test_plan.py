@@ -82,6 +82,12 @@ def test_the_vehicle_challenge_plans_on_its_own_field_and_judges_there(tmp_path,
     plan = load_plan(tmp_path / "cfd" / "plan_cfd.json")
     assert plan.source["challenge"] == "vehicle" and plan.source["vehicle"]["name"] == "crazyflie_brushless"
     assert set(plan.weights) >= {"wind_change", "time_weight_m"} and plan.source["informed_weights"]["w1"] == 1.0
+    assert plan.command is not None and 0 < plan.source["wind_compensation"] <= 1  # commanded the compensated curve
+    run(_compose("plan", ["challenge=vehicle", "challenge.compensate_wind=false", "source=cfd", *COARSE,
+                          f"paths.output_dir={tmp_path / 'plain'}", f"cfd_flow={coarse_flow}"]))
+    plain = load_plan(tmp_path / "plain" / "plan_cfd.json")
+    assert plain.command is None and "wind_compensation" not in plain.source
+    np.testing.assert_allclose(plain.waypoints, plan.waypoints)  # the same path, only the command differs
     naive = run(_compose("plan", ["challenge=vehicle", "source=naive", *COARSE, f"paths.output_dir={tmp_path / 'n'}",
                                   f"cfd_flow={coarse_flow}"]))
     naive_plan = load_plan(tmp_path / "n" / "plan_naive.json")
@@ -108,6 +114,7 @@ def test_the_vehicle_challenge_plans_on_its_own_field_and_judges_there(tmp_path,
         (["source=surrogate", "checkpoint=/nonexistent.ckpt"], "no surrogate checkpoint"),
         (["source=wind"], "unknown source"),
         (["challenge.name=tke"], r"unknown challenge 'tke'; choose one of \['paper', 'vehicle'\]"),
+        (["challenge=vehicle", "challenge.compensate_wind=maybe"], "challenge.compensate_wind must be true or false"),
         (["challenge=vehicle", "vehicle.mass_kg=0"], "mass_kg must be a finite number > 0"),
         (["challenge=vehicle", "vehicle.rotor_drag=-1e-6"], "rotor_drag must be a finite number > 0"),
         (["challenge=vehicle", "vehicle.ki=[4,4,0]"], "bandwidth"),

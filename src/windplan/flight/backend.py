@@ -79,11 +79,13 @@ def body_rates(attitude: Rotation, t: np.ndarray) -> np.ndarray:
 
 
 class NullBackend:
-    """Perfect tracking: the vehicle is exactly on the target (the plan's
+    """Perfect tracking: the vehicle is exactly on what it is commanded (the plan's
     :attr:`~windplan.planning.Plan.reference`: its Poly4D pieces when it has them), with the
-    attitude flatness implies.
+    attitude flatness implies, in still air.
 
-    The reference for scoring (zero displacement) and the backend of the tests.
+    The reference for scoring (zero displacement, or for a wind-compensated plan the
+    compensation itself: the offset a perfect tracker without wind would fly) and the backend
+    of the tests.
     """
 
     name = "null"
@@ -99,5 +101,5 @@ class NullBackend:
         pos, vel, acc = traj.position(t), traj.velocity(t), traj.derivative(t, 2)
         att = flat_attitude(acc)
         return FlightLog(t=t, position=pos, velocity=vel, attitude=att.as_quat(), angular_velocity=body_rates(att, t),
-                         target=pos.copy(), meta={"backend": self.name, "trial": trial, "seed": seed,
+                         target=plan.target.position(t), meta={"backend": self.name, "trial": trial, "seed": seed,
                                                   "log_rate_hz": self.log_rate_hz, "completed": True})

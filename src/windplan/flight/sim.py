@@ -6,7 +6,7 @@ One flight (:meth:`SimBackend.fly`)
    trajectory and Poly4D pieces); a plan that leaves it raises
    :class:`~windplan.flight.errors.FlightError` and nothing flies. The vehicle flies the plan's
    :attr:`~windplan.planning.Plan.reference`: its Poly4D pieces when it has them, as a
-   Crazyflie's high-level commander does, else the spline.
+   Crazyflie's high-level commander does, else its (wind-compensated) command or the spline.
 2. The vehicle starts at rest at the plan's start with hover rotor speeds and hovers there
    in the wind for ``settle_s`` (real flights hover before starting; the position integral
    takes up the steady drag), at negative times; ``t = 0`` is the start of the trajectory.
@@ -18,7 +18,7 @@ One flight (:meth:`SimBackend.fly`)
    translational lift driven by the airspeed ``v - wind``) for one step.
 4. The log is sampled at ``log_rate_hz`` on :func:`~windplan.flight.backend.log_clock`
    (linear interpolation between steps, slerp for the attitude); its ``target`` is the plan's
-   position at the same time.
+   :attr:`~windplan.planning.Plan.target` at the same time (the path it should fly).
 
 Fail-safes: leaving the geofence in flight (event ``geofence``) or losing tracking
 (``tracking_lost``, injected with ``tracking_lost_at_s``) starts a landing: the set-point
@@ -516,10 +516,11 @@ class SimBackend:
             "tracking_lost_at_s": self.tracking_lost_at_s, "landing_speed_m_s": self.landing_speed_m_s,
             "completed": completed, "failsafe": failsafe_kind, "failsafe_t": t_fs,
             "simulated_s": float(rec_t[-1] - rec_t[0]), "wall_s": wall,
-            "reference": "poly4d" if plan.poly4d else "spline", "engine": self.engine,
+            "reference": "poly4d" if plan.poly4d else "spline", "wind_compensated": plan.command is not None,
+            "engine": self.engine,
         }
         return FlightLog(t=t_log, position=position, velocity=velocity, attitude=attitude, angular_velocity=rates,
-                         target=traj.position(t_log), events=events, meta=meta)
+                         target=plan.target.position(t_log), events=events, meta=meta)
 
 
 def _resample(t: np.ndarray, states: np.ndarray, t_log: np.ndarray) -> tuple[np.ndarray, ...]:

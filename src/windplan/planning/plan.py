@@ -16,9 +16,11 @@ from typing import Any
 import numpy as np
 from scipy.interpolate import BSpline
 
+from windplan.challenge.vehicle import VehicleModel
 from windplan.errors import plain
 from windplan.files import atomic_path
 from windplan.geometry.scene import Box
+from windplan.planning.compensation import compensated_command
 from windplan.planning.crazyflie import PieceTrajectory, Poly4DPiece, fit_poly4d
 from windplan.planning.errors import PlanningError
 from windplan.planning.safety import ClearanceChecker
@@ -47,18 +49,21 @@ class Plan:
     waypoints
         ``(m, 3)`` shortcut waypoints [m] the trajectory passes through.
     trajectory
-        The smooth flight.
+        The smooth flight: the path the vehicle should fly and is judged against.
     costs
         ``grid_path`` (search cost), ``waypoints`` and ``trajectory`` (line integrals of the
         cost along those curves) [m x cost unit].
     poly4d
-        Crazyflie pieces, or an empty list.
+        Crazyflie pieces of the command, or an empty list.
     weights
         Challenge weights used to build the cost (plain dict), or None.
     source
         Provenance: scene, wind case, model checkpoint... (JSON-serialisable).
     limits
         ``v_max`` [m/s], ``a_max`` [m/s^2], ``clearance_m`` [m] and similar settings.
+    command
+        The wind-compensated curve the vehicle is commanded so that it flies ``trajectory``
+        (:mod:`windplan.planning.compensation`), or None: it is commanded ``trajectory``.
     """
 
     start: np.ndarray
@@ -75,18 +80,26 @@ class Plan:
     weights: dict[str, float] | None = None
     source: dict[str, Any] = field(default_factory=dict)
     limits: dict[str, float] = field(default_factory=dict)
+    command: Trajectory | None = None
 
     @property
     def reference(self) -> Trajectory | PieceTrajectory:
         """What a vehicle is commanded to fly: the Poly4D pieces when the plan has them (a Crazyflie
-        flies those), else the spline. Every flight backend flies and scores against this."""
-        return PieceTrajectory(tuple(self.poly4d)) if self.poly4d else self.trajectory
+        flies those), else the command or the trajectory. Every flight backend flies this."""
+        if self.poly4d:
+            return PieceTrajectory(tuple(self.poly4d))
+        return self.trajectory if self.command is None else self.command
+
+    @property
+    def target(self) -> Trajectory | PieceTrajectory:
+        """What a flight is judged against: the commanded curve when the plan has no wind
+        compensation (so a flight's displacement is its tracking error), else the trajectory."""
+        return self.reference if self.command is None else self.trajectory
 
     # --- files ---------------------------------------------------------------------------
     def to_dict(self, sample_dt: float = 0.1) -> dict[str, Any]:
         """Plain-data form of the JSON plan (trajectory samples every ``sample_dt`` [s])."""
         t, pos = self.trajectory.sample(sample_dt)
-        sp = self.trajectory.spline
         return {
             "format": PLAN_FORMAT,
             "version": PLAN_VERSION,
@@ -101,14 +114,11 @@ class Plan:
             "path_cells": self.cells.tolist(),
             "waypoints": self.waypoints.tolist(),
             "trajectory": {
-                "kind": "bspline",
-                "degree": int(sp.k),
-                "knots": sp.t.tolist(),
-                "coefficients": np.asarray(sp.c).tolist(),
-                "waypoint_times": self.trajectory.times.tolist(),
-                "duration": self.trajectory.duration,
+                **_spline_dict(self.trajectory),
                 "samples": {"dt": sample_dt, "t": t.tolist(), "position": pos.tolist()},
             },
+            "command": None if self.command is None else {**_spline_dict(self.command),
+                                                          "points": self.command.waypoints.tolist()},
             "poly4d": [
                 {
                     "duration": p.duration,
@@ -137,6 +147,17 @@ class Plan:
                 w.writerow([f"{ti:.6f}", f"{p[0]:.6f}", f"{p[1]:.6f}", f"{p[2]:.6f}"])
 
 
+def _spline_dict(curve: Trajectory) -> dict[str, Any]:
+    sp = curve.spline
+    return {"kind": "bspline", "degree": int(sp.k), "knots": sp.t.tolist(), "coefficients": np.asarray(sp.c).tolist(),
+            "waypoint_times": curve.times.tolist(), "duration": curve.duration}
+
+
+def _spline_from(spec: dict[str, Any], points: Any) -> Trajectory:
+    spline = BSpline(np.asarray(spec["knots"], float), np.asarray(spec["coefficients"], float), int(spec["degree"]))
+    return Trajectory(spline=spline, times=np.asarray(spec["waypoint_times"], float), waypoints=np.asarray(points, float))
+
+
 def load_plan(path: str | os.PathLike[str]) -> Plan:
     """Read a JSON plan written by :meth:`Plan.save_json`.
 
@@ -159,9 +180,9 @@ def load_plan(path: str | os.PathLike[str]) -> Plan:
     if data.get("version") != PLAN_VERSION:
         raise PlanningError(f"{name!r} is plan format version {data.get('version')!r}; this windplan reads version {PLAN_VERSION}")
     try:
-        tr = data["trajectory"]
-        spline = BSpline(np.asarray(tr["knots"], float), np.asarray(tr["coefficients"], float), int(tr["degree"]))
-        traj = Trajectory(spline=spline, times=np.asarray(tr["waypoint_times"], float), waypoints=np.asarray(data["waypoints"], float))
+        traj = _spline_from(data["trajectory"], data["waypoints"])
+        command = data.get("command")  # absent from plans written before wind compensation existed
+        command = None if command is None else _spline_from(command, command["points"])
         grid = data["grid"]
         corridor = None if data["corridor"] is None else Box(tuple(data["corridor"]["lo"]), tuple(data["corridor"]["hi"]))
         pieces = [
@@ -189,6 +210,7 @@ def load_plan(path: str | os.PathLike[str]) -> Plan:
             weights=data["weights"],
             source=data["source"],
             limits=data["limits"],
+            command=command,
         )
     except KeyError as exc:
         raise PlanningError(f"plan file {name!r} lacks the field {exc.args[0]!r}") from None
@@ -213,6 +235,8 @@ def plan_flight(
     weights: dict[str, float] | None = None,
     source: dict[str, Any] | None = None,
     variation: np.ndarray | None = None,
+    wind: np.ndarray | None = None,
+    vehicle: VehicleModel | None = None,
 ) -> Plan:
     """Search, shortcut, fit a trajectory and Crazyflie pieces: the whole planning stage.
 
@@ -245,6 +269,11 @@ def plan_flight(
         Optional per-edge term ``(m, nx, ny, nz)`` of the cost: a step ``u -> v`` costs
         ``|V(v) - V(u)|`` more (:func:`~windplan.planning.search.find_path`). The search,
         the shortcutting and the recorded costs all use it.
+    wind, vehicle
+        The predicted wind ``(3, nx, ny, nz)`` [m/s] on the grid and the vehicle model: the plan
+        then carries a wind-compensated ``command`` (:mod:`windplan.planning.compensation`) and
+        its Poly4D pieces are the command's; ``source["wind_compensation"]`` is the share of
+        the predicted error compensated (1, less where the corridor or clearance bound it).
 
     Returns
     -------
@@ -271,7 +300,16 @@ def plan_flight(
         "trajectory": polyline_cost(cost, pos, **kw),
         "search_seconds": res.seconds,
     }
-    pieces = fit_poly4d(traj, max_error_m=poly4d_error_m)[0] if poly4d_error_m is not None else []
+    command = None
+    provenance = dict(source or {})
+    if wind is not None:
+        if vehicle is None:
+            raise PlanningError("wind compensation needs the vehicle model (vehicle=...)")
+        command, share = compensated_command(traj, wind, dx=dx, origin=np.asarray(origin, float), vehicle=vehicle,
+                                             checker=checker, corridor=corridor)
+        provenance["wind_compensation"] = share
+    flown = traj if command is None else command
+    pieces = fit_poly4d(flown, max_error_m=poly4d_error_m)[0] if poly4d_error_m is not None else []
     return Plan(
         start=p0,
         goal=p1,
@@ -285,6 +323,7 @@ def plan_flight(
         costs=costs,
         poly4d=pieces,
         weights=weights,
-        source=dict(source or {}),
+        source=provenance,
+        command=command,
         limits={"v_max": float(v_max), "a_max": float(a_max), "clearance_m": float(clearance_m), "shortcut_tol": float(shortcut_tol)},
     )

@@ -83,6 +83,13 @@ class ChallengeSpec:
     name: str
     informed: ChallengeWeights
     calibration: Calibration | None = None
+    compensate_wind: bool = False  # vehicle plans command the wind-compensated curve (planning.compensation)
+
+    def compensation(self, flow: np.ndarray | None) -> dict[str, Any]:
+        """``plan_flight``'s wind-compensation arguments for a plan on ``flow`` (none without wind or when off)."""
+        if not self.compensate_wind or flow is None or self.calibration is None:
+            return {}
+        return {"wind": flow[:3], "vehicle": self.calibration.vehicle}
 
     def field(self, flow: np.ndarray | None, scene: Scene, speed: float) -> tuple[np.ndarray, np.ndarray | None]:
         """Cell cost and per-edge variation (None for the paper's) of a wind ``flow`` (None: the naive plan)."""
@@ -103,6 +110,9 @@ def challenge_spec(cfg: DictConfig) -> ChallengeSpec:
     except ValueError as exc:
         raise PlanTaskError(str(exc)) from None
     spec.pop("no_fly_quantile", None)
+    compensate = spec.pop("compensate_wind", False)
+    if not isinstance(compensate, bool):
+        raise PlanTaskError(f"challenge.compensate_wind must be true or false, got {compensate!r}")
     paper = spec.pop("paper", None) if name == "vehicle" else spec
     try:
         informed = ChallengeWeights(**paper)
@@ -116,7 +126,7 @@ def challenge_spec(cfg: DictConfig) -> ChallengeSpec:
         coefficients = calibration.coefficients.with_(**spec.get("coefficients", {}))
     except (TypeError, ValueError) as exc:
         raise PlanTaskError(str(exc)) from None
-    return ChallengeSpec(name, informed, Calibration(vehicle, coefficients, calibration.provenance))
+    return ChallengeSpec(name, informed, Calibration(vehicle, coefficients, calibration.provenance), compensate)
 
 
 def selected_sources(cfg: DictConfig) -> list[str]:
@@ -246,9 +256,10 @@ def compute(cfg: DictConfig) -> tuple[Scene, Box | None, list[Case], list[dict[s
     for case in cases:
         vehicle_case = case.variation is not None
         weights = chosen.calibration.coefficients.as_dict() if vehicle_case else case.weights.as_dict()
+        compensation = chosen.compensation(case.flow) if vehicle_case else {}
         try:
             case.plan = plan_flight(case.challenge, scene.occupancy, start, goal, dx=scene.dx, origin=scene.origin,
-                                    corridor=corridor, weights=weights, variation=case.variation,
+                                    corridor=corridor, weights=weights, variation=case.variation, **compensation,
                                     source=dict(provenance, source=case.source,
                                                 challenge=chosen.name if vehicle_case else "paper",
                                                 checkpoint=str(cfg.checkpoint) if case.source == "surrogate" else None),

@@ -48,9 +48,11 @@ from windplan.tasks.scenario import build_scene, corridor_of, read_flow
 
 log = logging.getLogger(__name__)
 
-#: The plans of every mission: (label, challenge, wind source).
-PLANS = (("naive", "paper", None), ("paper_cfd", "paper", "cfd"), ("vehicle_cfd", "vehicle", "cfd"),
-         ("vehicle_surrogate", "vehicle", "surrogate"))
+#: The plans of every mission: (label, challenge, wind source, wind-compensated command). ``vehicle_cfd_path``
+#: is the vehicle-aware path without the compensation: what the path alone gains.
+PLANS = (("naive", "paper", None, False), ("paper_cfd", "paper", "cfd", False),
+         ("vehicle_cfd_path", "vehicle", "cfd", False), ("vehicle_cfd", "vehicle", "cfd", True),
+         ("vehicle_surrogate", "vehicle", "surrogate", True))
 #: The scores kept per flight.
 SCORES = ("mean_displacement_m", "mean_angular_velocity_rad_s", "accumulated_challenge", "contacts", "duration_s",
           "completed")
@@ -167,14 +169,14 @@ class Planner:
     """The cost fields of one scene for each plan of :data:`PLANS`, and a function planning a mission."""
 
     scene: StudyScene
-    fields: dict[str, tuple[np.ndarray, np.ndarray | None, dict[str, float]]]
+    fields: dict[str, tuple[np.ndarray, np.ndarray | None, dict[str, float], dict[str, Any]]]
 
     @classmethod
     def build(cls, scene: StudyScene, spec: ChallengeSpec, labels: Sequence[str], surrogate: np.ndarray | None = None
               ) -> Planner:
         v = float(scene.planner["v_max"])
         fields = {}
-        for label, challenge, source in PLANS:
+        for label, challenge, source, compensate in PLANS:
             if label not in labels:
                 continue
             flow = {"cfd": scene.cfd, "surrogate": surrogate, None: None}[source]
@@ -185,15 +187,16 @@ class Planner:
             cost, variation = chosen.field(flow, scene.scene, v)
             weights = (spec.calibration.coefficients.as_dict() if variation is not None and spec.calibration
                        else (paper.informed if flow is not None else paper.informed.with_(w1=0.0, w4=0.0)).as_dict())
-            fields[label] = (cost, variation, weights)
+            compensation = {"wind": flow[:3], "vehicle": spec.calibration.vehicle} if compensate else {}
+            fields[label] = (cost, variation, weights, compensation)
         return cls(scene, fields)
 
     def plan(self, label: str, start: np.ndarray, goal: np.ndarray) -> Any:
-        cost, variation, weights = self.fields[label]
+        cost, variation, weights, compensation = self.fields[label]
         s = self.scene.scene
         return plan_flight(cost, s.occupancy, start, goal, dx=s.dx, origin=s.origin, corridor=self.scene.corridor,
                            weights=weights, variation=variation, source={"scenario": s.name, "plan": label},
-                           **self.scene.planner)
+                           **compensation, **self.scene.planner)
 
 
 def fly_mission(planner: Planner, sim: SimBackend, paper_cfd: np.ndarray, start: np.ndarray, goal: np.ndarray,
@@ -338,7 +341,7 @@ def run_study(scenes: Sequence[str], out: Path, *, spec: ChallengeSpec, missions
 
     loaded = [load_scene(name, flows_dir, conf_dir, data_dir) for name in scenes]  # every scene checked first
     header = {"format": STUDY_FORMAT, "scenes": list(scenes), "missions": int(missions), "seed": int(seed),
-              "default_trials": int(default_trials), "plans": list(labels),
+              "default_trials": int(default_trials), "plans": [list(p) for p in PLANS if p[0] in labels],
               "calibration": None if spec.calibration is None else {
                   "vehicle": spec.calibration.vehicle.as_dict(), "coefficients": spec.calibration.coefficients.as_dict()},
               "paper_weights": spec.informed.as_dict(), "checkpoint": checkpoint}

@@ -376,7 +376,7 @@ class Flight:
             q = v[:, :4] / np.linalg.norm(v[:, :4], axis=1, keepdims=True)
             quat = resample_attitude(t, ts, q)
             w = np.radians(resample(t, ts, v[:, 4:7]))
-        target = self.plan.reference.position(t) if len(t) else np.zeros((0, 3))
+        target = self.plan.target.position(t) if len(t) else np.zeros((0, 3))
         counts = {k: len(v) for k, v in raw.items()}
         rates = {k: float((len(s[0]) - 1) / (s[0][-1] - s[0][0])) if len(s[0]) > 1 and s[0][-1] > s[0][0] else 0.0
                  for k, s in series.items()}
