@@ -15,9 +15,9 @@ starts and ends at rest where ``r`` does (the error starts at 0; the compensatio
 the last :data:`TAPER_S`).
 
 Safety: the command is kept inside the corridor (the geofence is built from it) and at the
-planner's clearance from buildings and the floor: where the full compensation would leave
-either, it is scaled down (halved up to four times, then dropped), so a wrong wind prediction
-never commands the vehicle closer to a wall than the plan's own path may go.
+planner's clearance from buildings and the floor: around the parts of the flight where the full
+compensation would leave either, it is faded out (:func:`compensated_command`), so a wrong wind
+prediction never commands the vehicle closer to a wall than the plan's own path may go.
 """
 
 from __future__ import annotations
@@ -39,6 +39,9 @@ RATE_HZ = 20.0
 #: Measured on scenario 1: a 0.5 s fade asks up to 4 m/s^2 of the command (5x the plan's) and doubles the
 #: mean angular velocity; 2 s keeps both near the plan's at the same displacement.
 TAPER_S = 2.0
+#: [s] the ramps of the compensation's weight beside the parts of the flight where it is dropped for safety
+#: (measured on scenario 1's default mission: 0.5 s ramps raised its mean angular velocity to 0.32 rad/s, 1.5 s to 0.23).
+RAMP_S = 1.5
 
 
 def predicted_error(trajectory: Trajectory, wind: np.ndarray, dx: float, origin: np.ndarray,
@@ -59,23 +62,38 @@ def predicted_error(trajectory: Trajectory, wind: np.ndarray, dx: float, origin:
     return t, e
 
 
+def _smoothstep(x: np.ndarray) -> np.ndarray:
+    x = np.clip(x, 0.0, 1.0)
+    return x * x * (3.0 - 2.0 * x)
+
+
 def compensated_command(trajectory: Trajectory, wind: np.ndarray, *, dx: float, origin: np.ndarray,
                         vehicle: VehicleModel, checker: ClearanceChecker, corridor: Box | None
                         ) -> tuple[Trajectory | None, float]:
-    """The command ``r - s e`` for ``trajectory`` and the share ``s`` of the predicted error kept
-    (1, or less where the full command would leave the corridor or the clearance); ``(None, 0)``
-    when no share is safe."""
+    """The command ``r - w(t) e(t)`` for ``trajectory`` and the mean weight kept, ``(None, 0)`` when no
+    compensation is safe.
+
+    ``w`` is 1 where the full command keeps the corridor and the clearance; around the times
+    where it would not, ``w`` is 0 within a window that widens (0.25, 0.5, 1, 2 s) until the
+    command is safe, with ``RAMP_S`` smoothstep ramps, so the vehicle is compensated everywhere
+    else along the flight.
+    """
     t, e = predicted_error(trajectory, wind, dx, origin, vehicle)
     r = trajectory.position(t)
-    # the command ends at rest at the goal, as the plan does: the compensation fades out over the last TAPER_S
-    x = np.clip((trajectory.duration - t) / TAPER_S, 0.0, 1.0)
-    e = e * (x * x * (3.0 - 2.0 * x))[:, None]
+    weight = _smoothstep((trajectory.duration - t) / TAPER_S)  # ends at rest at the goal, as the plan does
     rest = [(1, np.zeros(3)), (2, np.zeros(3))]
-    for share in (1.0, 0.5, 0.25, 0.125, 0.0625):
-        cmd = r - share * e
+    unsafe_t = np.zeros(0)
+    for window in (0.0, 0.25, 0.5, 1.0, 2.0):
+        if unsafe_t.size:
+            gap = np.min(np.abs(t[:, None] - unsafe_t[None, :]), axis=1)  # [s] to the nearest unsafe time
+            weight = np.minimum(weight, _smoothstep((gap - window) / RAMP_S))
+        cmd = r - weight[:, None] * e
         command = Trajectory(spline=make_interp_spline(t, cmd, k=5, bc_type=(rest, rest)), times=t, waypoints=cmd)
-        _, dense = command.sample(max(command.duration / 2000, dx / 8))
-        inside = corridor is None or bool(np.all(corridor.contains(dense)))
-        if inside and bool(np.all(checker.safe(dense))):
-            return command, share
+        times, dense = command.sample(max(command.duration / 2000, dx / 8))
+        ok = checker.safe(dense)
+        if corridor is not None:  # with the trajectory's own tolerance (fit_trajectory: dx / 8)
+            ok &= np.all((dense >= np.asarray(corridor.lo) - dx / 8) & (dense <= np.asarray(corridor.hi) + dx / 8), axis=1)
+        if bool(np.all(ok)):
+            return command, float(weight.mean())
+        unsafe_t = np.concatenate([unsafe_t, times[~ok]])
     return None, 0.0
