@@ -63,7 +63,7 @@ def plot_flights(challenge: np.ndarray, occupancy: np.ndarray, dx: float, origin
         band = flown_extent(logs)
         for poly in getattr(band, "geoms", [band]):
             ax.fill(*poly.exterior.xy, color=colour, alpha=0.45, lw=0)
-        _, pos = plan.reference.sample(0.02)
+        _, pos = plan.target.sample(0.02)  # the path the flight is judged against (not a compensated command)
         ax.plot(pos[:, 0], pos[:, 1], color="w", lw=2.5, ls="-")
         ax.plot(pos[:, 0], pos[:, 1], color=colour, lw=1.5, ls="--", label=f"{source}: target")
         ax.plot([], [], color=colour, lw=6, alpha=0.35, label=f"{source}: flown, {plural(len(logs), 'trial')} (band: their extent)")
