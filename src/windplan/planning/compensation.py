@@ -31,7 +31,7 @@ from windplan.geometry.interpolate import trilinear
 from windplan.geometry.scene import Box
 from windplan.planning.errors import PlanningError
 from windplan.planning.safety import ClearanceChecker
-from windplan.planning.trajectory import Trajectory
+from windplan.planning.trajectory import Trajectory, inside
 
 #: Sample rate [Hz] of the predicted error (the loop's bandwidth is a few rad/s).
 RATE_HZ = 20.0
@@ -92,7 +92,7 @@ def compensated_command(trajectory: Trajectory, wind: np.ndarray, *, dx: float, 
         times, dense = command.sample(max(command.duration / 2000, dx / 8))
         ok = checker.safe(dense)
         if corridor is not None:  # with the trajectory's own tolerance (fit_trajectory: dx / 8)
-            ok &= np.all((dense >= np.asarray(corridor.lo) - dx / 8) & (dense <= np.asarray(corridor.hi) + dx / 8), axis=1)
+            ok &= inside(corridor, dense, dx / 8)
         if bool(np.all(ok)):
             return command, float(weight.mean())
         unsafe_t = np.concatenate([unsafe_t, times[~ok]])

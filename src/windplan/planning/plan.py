@@ -272,8 +272,9 @@ def plan_flight(
     wind, vehicle
         The predicted wind ``(3, nx, ny, nz)`` [m/s] on the grid and the vehicle model: the plan
         then carries a wind-compensated ``command`` (:mod:`windplan.planning.compensation`) and
-        its Poly4D pieces are the command's; ``source["wind_compensation"]`` is the share of
-        the predicted error compensated (1, less where the corridor or clearance bound it).
+        its Poly4D pieces are the command's; ``source["wind_compensation"]`` is the mean weight of
+        the compensation over the flight (1, less where it fades out near the corridor's faces or
+        the clearance; 0 when no compensation is safe and the plan has no command).
 
     Returns
     -------

@@ -25,6 +25,7 @@ Construction (:func:`fit_trajectory`):
 from __future__ import annotations
 
 import math
+from abc import ABC, abstractmethod
 from dataclasses import dataclass
 
 import numpy as np
@@ -38,7 +39,7 @@ from windplan.planning.safety import ClearanceChecker
 DEGREE = 5
 
 
-class TimedCurve:
+class TimedCurve(ABC):
     """What a flight follows: a position curve ``p(t)`` [m] over ``[0, duration]`` [s], yaw = 0.
 
     Subclasses give ``duration`` and ``_raw(t, order)``, the ``order``-th time derivative at
@@ -50,11 +51,13 @@ class TimedCurve:
     max_order: int = DEGREE
 
     @property
+    @abstractmethod
     def duration(self) -> float:
-        raise NotImplementedError
+        """Flight time [s]."""
 
+    @abstractmethod
     def _raw(self, t: np.ndarray, order: int) -> np.ndarray:
-        raise NotImplementedError
+        """The ``order``-th derivative ``(..., 3)`` at times ``t`` inside ``[0, duration]``."""
 
     def derivative(self, t: float | np.ndarray, order: int) -> np.ndarray:
         """``order``-th time derivative at ``t`` [s], shape ``(..., 3)``; t is clamped to the flight.
@@ -172,7 +175,7 @@ def _dedupe(waypoints: np.ndarray) -> np.ndarray:
     return waypoints[keep]
 
 
-def _inside(box: Box, points: np.ndarray, slack: float) -> np.ndarray:
+def inside(box: Box, points: np.ndarray, slack: float) -> np.ndarray:
     """``box.contains`` for the box grown by ``slack`` [m]: a spline through waypoints on a face rings
     around it by a little, which a geofence (the corridor grown by decimetres) does not mind."""
     return np.all((points >= np.asarray(box.lo) - slack) & (points <= np.asarray(box.hi) + slack), axis=-1)
@@ -236,7 +239,7 @@ def fit_trajectory(
     if checker is not None:
         bad = ~checker.safe(wp)
         if bounds is not None:
-            bad |= ~_inside(bounds, wp, 0.0)
+            bad |= ~inside(bounds, wp, 0.0)
         if bad.any():
             raise PlanningError(f"waypoint {int(np.argmax(bad))} at {tuple(wp[bad][0])} is itself unsafe")
     for _ in range(max_rounds + 1):
@@ -259,7 +262,7 @@ def fit_trajectory(
         spacing = float(np.linalg.norm(np.diff(pos, axis=0), axis=1).max())
         bad = ~checker.safe(pos, checker.sampling_margin(spacing))
         if bounds is not None:
-            bad |= ~_inside(bounds, pos, checker.dx / 8)
+            bad |= ~inside(bounds, pos, checker.dx / 8)
         if not bad.any():
             return traj
         pieces = np.unique(np.clip(np.searchsorted(traj.times, t[bad], side="right") - 1, 0, len(wp) - 2))

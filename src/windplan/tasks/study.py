@@ -29,7 +29,7 @@ import os
 import zlib
 from collections.abc import Callable, Iterable, Sequence
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -187,7 +187,7 @@ class Planner:
             cost, variation = chosen.field(flow, scene.scene, v)
             weights = (spec.calibration.coefficients.as_dict() if variation is not None and spec.calibration
                        else (paper.informed if flow is not None else paper.informed.with_(w1=0.0, w4=0.0)).as_dict())
-            compensation = {"wind": flow[:3], "vehicle": spec.calibration.vehicle} if compensate else {}
+            compensation = replace(spec, compensate_wind=compensate).compensation(flow)  # tasks.plan's rule
             fields[label] = (cost, variation, weights, compensation)
         return cls(scene, fields)
 
