@@ -6,9 +6,10 @@ import sys
 from dataclasses import replace
 from pathlib import Path
 
+import numpy as np
 import pytest
 
-from windplan.cfd.shards import iter_samples, sample_attrs, write_shard
+from windplan.cfd.shards import exact_error_attrs, iter_samples, sample_attrs, write_shard
 
 REPO = Path(__file__).resolve().parents[1]
 BENCH = REPO / "bench" / "regret.py"
@@ -30,8 +31,11 @@ def tunnel_dataset(tmp_path):
         samples = []
         for seed in (0, 1):
             gid = f"{family}-tunnel-s{seed}"
-            attrs = dict(cfd.attrs, geometry_id=gid, geometry_source={"kind": "procedural", "family": family})
-            samples.append(replace(cfd, sample_id=f"{gid}-000", attrs=sample_attrs(**attrs)))
+            # A version-1 flow (no sampling errors) is rewritten as a version-2 sample known exactly.
+            attrs = {**exact_error_attrs(), **cfd.attrs, "geometry_id": gid,
+                     "geometry_source": {"kind": "procedural", "family": family}}
+            stderr = cfd.stderr if cfd.stderr is not None else np.zeros_like(cfd.fields)
+            samples.append(replace(cfd, sample_id=f"{gid}-000", attrs=sample_attrs(**attrs), stderr=stderr))
         write_shard(out / f"shard-{family}.h5", samples)
     return out
 

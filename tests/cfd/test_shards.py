@@ -17,8 +17,12 @@ def make_sample(sample_id: str = "s0", seed: int = 0, grid=(8, 6, 4)) -> Sample:
     fields[:, occ] = 0.0
     attrs = sample_attrs(speed=4.2, wind_from_deg=250.0, dx=4.0, grid=list(grid), origin=[0.0, 0.0, 0.0],
                          geometry_source={"kind": "test"}, geometry_id="g0", engine="lbmpy", engine_version="2.0",
-                         schedule={"steps": 100}, seed=seed, wall_time_s=1.5, verdict="stable")
-    return Sample(sample_id, rng.normal(size=grid).astype(np.float32), occ, fields, attrs)
+                         schedule={"steps": 100}, seed=seed, wall_time_s=1.5, verdict="stable",
+                         sampling_error=[0.01, 0.2, 0.2, 0.05], converged=1, startup_flow_throughs=1.0,
+                         averaging_flow_throughs=8.0, averaging={"mode": "converge"}, inflow={"speed": 4.2})
+    stderr = np.abs(rng.normal(0.0, 0.05, (4, *grid))).astype(np.float32)
+    stderr[:, occ] = 0.0
+    return Sample(sample_id, rng.normal(size=grid).astype(np.float32), occ, fields, attrs, stderr=stderr)
 
 
 def test_round_trip_keeps_arrays_and_metadata(tmp_path):
@@ -29,7 +33,9 @@ def test_round_trip_keeps_arrays_and_metadata(tmp_path):
     for w, r in zip(written, read):
         np.testing.assert_array_equal(w.fields, r.fields)
         np.testing.assert_array_equal(w.occupancy, r.occupancy)
-        assert r.attrs["speed"] == 4.2 and r.attrs["grid"] == [8, 6, 4] and r.attrs["schema_version"] == 1
+        np.testing.assert_array_equal(w.stderr, r.stderr)
+        assert r.attrs["speed"] == 4.2 and r.attrs["grid"] == [8, 6, 4] and r.attrs["schema_version"] == 2
+        assert r.sampling_error == {"u": 0.01, "v": 0.2, "w": 0.2, "k": 0.05} and r.attrs["converged"] == 1
     with h5py.File(path) as f:
         dset = f["samples/a/u"]
         assert dset.chunks == (8, 6, 4) and dset.compression == "gzip"
@@ -101,7 +107,7 @@ def test_reading_names_the_broken_sample(tmp_path):
         sample_ids(other)
     with h5py.File(path, "a") as f:
         f.attrs["schema_version"] = shards.SCHEMA_VERSION + 1
-    with pytest.raises(ShardError, match="schema version 2"):
+    with pytest.raises(ShardError, match=r"schema version 3; this windplan reads versions \[1, 2\]"):
         sample_ids(path)
 
 
@@ -114,3 +120,38 @@ def test_shards_get_the_usual_file_permissions(tmp_path):
     finally:
         os.umask(umask)
     assert path.stat().st_mode & 0o777 == 0o644
+
+
+def _write_version_1(path, sample):
+    """A shard as dataset-v2 wrote it (schema version 1: no standard errors, no error attributes)."""
+    with h5py.File(path, "w") as f:
+        f.attrs.update(schema=shards.SCHEMA, schema_version=1, windplan_version="0.1.0", created_utc="2026-12-01")
+        g = f.create_group(f"samples/{sample.sample_id}")
+        g.create_dataset("sdf", data=sample.sdf)
+        g.create_dataset("occupancy", data=sample.occupancy.astype(np.uint8))
+        for name, arr in zip("uvwk", sample.fields):
+            g.create_dataset(name, data=arr)
+        attrs = {k: v for k, v in sample.attrs.items() if k in shards.SAMPLE_ATTRS}
+        attrs["schema_version"] = 1
+        g.attrs.update({k: (np.asarray(v) if isinstance(v, list) else v) for k, v in attrs.items()})
+
+
+def test_version_1_shards_stay_readable_without_errors(tmp_path):
+    sample = make_sample("old")
+    _write_version_1(tmp_path / "v1.h5", sample)
+    (read,) = iter_samples(tmp_path / "v1.h5")
+    np.testing.assert_array_equal(read.fields, sample.fields)
+    assert read.stderr is None and read.sampling_error is None and read.schema_version == 1
+
+
+def test_a_version_2_sample_without_errors_is_refused_before_writing(tmp_path):
+    sample = make_sample()
+    sample.stderr = None
+    with pytest.raises(ShardError, match="needs its standard errors"):
+        write_shard(tmp_path / "no-errors.h5", [sample])
+    assert list(tmp_path.iterdir()) == []
+    sample = make_sample()
+    del sample.attrs["sampling_error"]
+    with pytest.raises(ShardError, match="missing attributes \\['sampling_error'\\]"):
+        write_shard(tmp_path / "no-attr.h5", [sample])
+    assert list(tmp_path.iterdir()) == []

@@ -118,13 +118,13 @@ def test_bad_shards_are_skipped_named_and_the_rest_still_load(shard_dir, tmp_pat
         f["samples/g001-s01/u"][0, 0, 0] = np.nan
     (tmp_path / "zz-truncated.h5").write_bytes(shards[2].read_bytes()[:500])
     with h5py.File(shards[3], "a") as f:  # the header check the CFD stage's reader makes, too
-        f.attrs["schema_version"] = 2
+        f.attrs["schema_version"] = 3
     with caplog.at_level(logging.WARNING):
         dm = ShardDataModule(tmp_path, multiple=8)
         dm.prepare_split()
     assert len(dm.refs) == 12 - 2 - 2 and len(dm.skipped) == 4
     text = caplog.text
-    assert f"{shards[3].name} has schema version 2; this windplan reads version 1" in text
+    assert f"{shards[3].name} has schema version 3; this windplan reads versions [1, 2]" in text
     assert "'g000-s00'" in text and shards[0].name in text and "missing arrays ['k']" in text
     assert "'g001-s01'" in text and shards[1].name in text and "u holds 1 NaN" in text
     assert "zz-truncated.h5" in text

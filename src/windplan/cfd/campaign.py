@@ -37,6 +37,7 @@ from windplan.cfd.inflow import Inflow
 from windplan.cfd.schedule import Schedule
 from windplan.cfd.shards import Sample, list_shards, sample_attrs, sample_ids, write_shard
 from windplan.cfd.solver import FlowResult, Solver
+from windplan.conventions import FIELD_CHANNELS
 from windplan.geometry.scene import Scene
 
 log = logging.getLogger(__name__)
@@ -141,15 +142,33 @@ def finished_ids(directory: str | Path) -> tuple[set[str], set[str]]:
 def sample_from_result(sample_id: str, geometry_id: str, result: FlowResult, seed: int,
                        engine_version: str = "") -> Sample:
     """A stable :class:`FlowResult` as a shard :class:`Sample`, with its metadata (:data:`SAMPLE_ATTRS`)."""
-    scene, diag = result.scene, result.diagnostics
+    scene, diag, averaging = result.scene, result.diagnostics, result.averaging
+    if averaging is None or result.stderr is None:
+        raise CfdError(f"sample {sample_id!r}: the result carries no sampling error (an unstable run is never a sample)")
+    errors = averaging.relative_error
     attrs = sample_attrs(
         speed=result.inflow.speed, wind_from_deg=result.inflow.wind_from_deg, dx=scene.dx, grid=list(scene.shape),
         origin=list(scene.origin), geometry_source=scene.source, geometry_id=geometry_id, engine=diag.engine,
         engine_version=engine_version, schedule=result.schedule.summary(), seed=int(seed),
         wall_time_s=round(diag.wall_time_s + diag.setup_time_s, 3), verdict=diag.verdict,
         mlups=round(diag.mlups, 2), density_drift=diag.density_drift,
+        sampling_error=[float(errors[c]) for c in FIELD_CHANNELS],
+        converged={True: 1, False: 0, None: -1}[averaging.converged],
+        startup_flow_throughs=round(averaging.startup_flow_throughs, 4),
+        averaging_flow_throughs=round(averaging.averaging_flow_throughs, 4),
+        averaging=averaging.as_dict(), inflow=result.inflow.summary(),
     )
-    return Sample(sample_id, scene.sdf(), scene.occupancy, result.fields, attrs)
+    return Sample(sample_id, scene.sdf(), scene.occupancy, result.fields, attrs, stderr=result.stderr)
+
+
+def rejection_reason(result: FlowResult) -> str | None:
+    """Why ``result`` never enters a shard: unstable, or unconverged at the cap when the schedule says reject."""
+    if not result.stable:
+        return result.diagnostics.reason
+    averaging, conv = result.averaging, result.schedule.converge
+    if conv is not None and conv.on_unconverged == "reject" and averaging is not None and averaging.converged is False:
+        return averaging.reason
+    return None
 
 
 def _progress(items: Sequence[Any], enabled: bool) -> Iterable[Any]:
@@ -230,14 +249,17 @@ def run_campaign(
                 inflow = Inflow(speed=spec.speed, wind_from_deg=spec.wind_from_deg, **dict(inflow_options or {}))
                 result = solver.solve(scene, inflow, schedule, seed=spec.seed)
                 diag = result.diagnostics
-                if not result.stable:
+                reason = rejection_reason(result)
+                if reason is not None:
                     summary.rejected += 1
-                    summary.rejections[spec.sample_id] = diag.reason
-                    log.warning("rejected %s: %s", spec.sample_id, diag.reason)
+                    summary.rejections[spec.sample_id] = reason
+                    log.warning("rejected %s: %s", spec.sample_id, reason)
                     with open(out / REJECTED_LOG, "a") as fh:
-                        fh.write(json.dumps({"sample_id": spec.sample_id, "reason": diag.reason,
+                        fh.write(json.dumps({"sample_id": spec.sample_id, "reason": reason,
                                              "spec": asdict(spec), "diagnostics": diag.as_dict()}, default=str) + "\n")
                     continue
+                if result.averaging is not None and result.averaging.converged is False:
+                    log.warning("kept %s unconverged (flagged): %s", spec.sample_id, result.averaging.reason)
                 buffer.append(sample_from_result(spec.sample_id, spec.geometry_id, result, spec.seed, engine_version))
                 summary.accepted += 1
                 if len(buffer) >= shard_size:

@@ -11,8 +11,11 @@ with von Karman's constant kappa = 0.41, C_mu = 0.09, roughness length z0 [m] an
 velocity u* fixed by the reference speed at the reference height,
 u* = kappa U_ref / ln((z_ref + z0) / z0). Heights are above the ground plane (``z = origin[2]``).
 
-The lattice engines impose u(z) along +x at the model-frame inlet ``x = 0``; the k and eps
-profiles are returned for reference and comparison (the LES resolves its own turbulence).
+The lattice engines impose u(z) along +x at the model-frame inlet ``x = 0``. With
+``turbulence`` set (:class:`~windplan.cfd.turbulence.InflowTurbulence`), synthetic fluctuations
+with target intensity, Reynolds stresses and length scales ride on that mean
+(:mod:`windplan.cfd.turbulence`); without it the inlet is the laminar mean profile of the paper,
+and the k and eps profiles here are for reference only.
 """
 
 from __future__ import annotations
@@ -23,6 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from windplan.cfd.errors import CfdError
+from windplan.cfd.turbulence import InflowTurbulence
 from windplan.cfd.units import AIR_VISCOSITY, STILL_AIR_NOMINAL_SPEED, LatticeUnits, check_finite, check_lattice_speed
 
 #: von Karman's constant.
@@ -51,6 +55,8 @@ class Inflow:
         0.05 keeps the Mach number near 0.09.
     viscosity
         Kinematic viscosity of the air [m^2/s].
+    turbulence
+        Synthetic inlet turbulence (a spec or its config mapping); None is the laminar inlet.
     """
 
     speed: float
@@ -59,6 +65,7 @@ class Inflow:
     z_ref: float = 10.0
     lattice_speed_top: float = 0.05
     viscosity: float = AIR_VISCOSITY
+    turbulence: InflowTurbulence | None = None
 
     def __post_init__(self) -> None:
         try:
@@ -75,6 +82,7 @@ class Inflow:
         object.__setattr__(self, "z_ref", check_finite("reference height z_ref", self.z_ref, minimum=0.0, strict=True))
         object.__setattr__(self, "lattice_speed_top", check_lattice_speed("lattice_speed_top", self.lattice_speed_top))
         object.__setattr__(self, "viscosity", check_finite("viscosity", self.viscosity, minimum=0.0, strict=True))
+        object.__setattr__(self, "turbulence", InflowTurbulence.from_config(self.turbulence))
 
     @property
     def still(self) -> bool:
@@ -90,6 +98,12 @@ class Inflow:
         """Streamwise mean velocity [m/s] at heights ``z`` [m] above ground (0 at and below the ground)."""
         zz = np.maximum(np.asarray(z, dtype=float), 0.0)
         return self.friction_velocity / KAPPA * np.log((zz + self.z0) / self.z0)
+
+    def target_tke(self, z: np.ndarray | float) -> np.ndarray:
+        """TKE [m^2/s^2] the inlet imposes at heights ``z`` [m]: the synthetic turbulence's target, 0 if laminar."""
+        if self.turbulence is None:
+            return np.zeros(np.shape(z))
+        return self.turbulence.tke_at(np.asarray(z, dtype=float), self.velocity(z), self.z0)
 
     def tke(self, z: np.ndarray | float) -> np.ndarray:
         """Richards & Hoxey turbulent kinetic energy [m^2/s^2], constant with height."""
@@ -118,4 +132,5 @@ class Inflow:
         """Plain-data description for logs and JSON."""
         return {"speed": self.speed, "wind_from_deg": self.wind_from_deg, "z0": self.z0, "z_ref": self.z_ref,
                 "lattice_speed_top": self.lattice_speed_top, "viscosity": self.viscosity,
-                "friction_velocity": self.friction_velocity}
+                "friction_velocity": self.friction_velocity,
+                "turbulence": None if self.turbulence is None else self.turbulence.summary()}

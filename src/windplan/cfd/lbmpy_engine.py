@@ -9,7 +9,12 @@ Lattice and boundaries (model frame, wind along +x)
 
     - inlet ``x = 0``: velocity bounce-back (UBB) with the Richards & Hoxey log law, evaluated
       at each link's mid-point height;
-    - floor ``z = 0`` and buildings: no-slip bounce-back;
+    - floor ``z = 0``: no-slip bounce-back (``floor="no_slip"``), or the log law's wall model
+      (``floor="log_law"``): free slip plus the wall stress of the log law over roughness z0 for
+      the first cell's velocity, taken out as a body force (Schumann 1975) — a bounce-back floor
+      at metre-sized cells has a wall stress set by the LES, not by z0, and slows the first
+      cells to half the log law;
+    - buildings: no-slip bounce-back;
     - top ``z = nz``: free slip (specular reflection);
     - sides ``y = 0, ny``: periodic (default) or free slip;
     - outlet ``x = nx``: fixed density rho = 1 (anti-bounce-back with the local velocity,
@@ -54,7 +59,7 @@ from typing import Any
 import numpy as np
 
 from windplan.cfd.errors import CfdError
-from windplan.cfd.inflow import Inflow
+from windplan.cfd.inflow import KAPPA, Inflow
 from windplan.cfd.lbmpy_kernels import _Kernels, _resolve_threads, load_kernels
 from windplan.cfd.options import EngineOptions
 from windplan.cfd.schedule import Schedule
@@ -67,10 +72,12 @@ from windplan.cfd.solver import (
     model_scene_for,
     solve_with,
 )
+from windplan.cfd.turbulence import TurbulentInlet
 from windplan.cfd.units import LatticeUnits
 from windplan.geometry.scene import Scene
 
 SIDES: tuple[str, ...] = ("periodic", "free_slip")
+FLOORS: tuple[str, ...] = ("no_slip", "log_law")
 OUTLETS: tuple[str, ...] = ("fixed_density", "extrapolation")
 VECTORIZE: tuple[str, ...] = ("auto", "avx512", "avx", "none")
 BOUNDARY_KERNELS: tuple[str, ...] = ("fused", "index")
@@ -144,6 +151,7 @@ class LbmpySimulation:
         self.shape = model_scene.shape
         self.step = 0
         self.samples = 0
+        self._popped = 0  # samples already handed out by pop_sums
         self.fluid = ~model_scene.occupancy
         self._periodic = solver.sides == "periodic"
 
@@ -152,6 +160,17 @@ class LbmpySimulation:
         self.omega = _padded(self.shape, 1, np.float32)
         self.fluid_mask = _padded(self.shape, 1, np.float32)  # 1 in fluid cells: the plane boundary kernels' links
         self.fluid_mask[1:-1, 1:-1, 1:-1] = self.fluid
+        if self._periodic:  # the wall-modelled floor reflects from tangential neighbours across the seam too
+            self.fluid_mask[:, 0] = self.fluid_mask[:, -2]
+            self.fluid_mask[:, -1] = self.fluid_mask[:, 1]
+        self._wall_drag = 0.0
+        if solver.floor == "log_law":
+            # C = (kappa / ln(z1 / z0))^2 at the first cell centre z1 = dx / 2 (lattice units: force per cell).
+            z1 = 1.5 * model_scene.dx
+            if z1 <= inflow.z0:
+                raise CfdError(f"the log-law floor needs the first cell centre ({z1:g} m) above the roughness length "
+                               f"z0 = {inflow.z0:g} m: refine z0 or use floor=no_slip")
+            self._wall_drag = (KAPPA / np.log(z1 / inflow.z0)) ** 2
         self.rho = _padded(self.shape, 1, np.float32)
         self.vel = _padded(self.shape, 3, np.float32)
         self.sum_u = _padded(self.shape, 3, np.float64)
@@ -159,7 +178,13 @@ class LbmpySimulation:
 
         self._set_relaxation()
         self._initialise(seed)
+        self._inlet_index: np.ndarray | None = None
         self._set_boundaries()
+        self.inlet_turbulence: TurbulentInlet | None = None
+        if inflow.turbulence is not None and self._inlet_index is not None:
+            _nx, ny, nz = self.shape
+            self.inlet_turbulence = TurbulentInlet(inflow, units, model_scene.extent, ny, nz, model_scene.dx,
+                                                   self._periodic, seed)
 
         c = solver.smagorinsky
         self._stream_args = [{"src": self.src, "dst": self.dst, "omega_field": self.omega, "smagorinsky_constant": c},
@@ -215,7 +240,9 @@ class LbmpySimulation:
         # Plane kernels first: the fixed-density outlet's writes into the floor and top ghost planes
         # are overwritten by the floor and top kernels after it (see _plane_boundaries).
         planes = self.kernels.planes if fused else {}
-        self._plane_calls: list[Callable[..., None]] = [planes[n] for n in ("outlet", "floor", "top") if n in planes]
+        floor = "floor_slip" if self.solver.floor == "log_law" else "floor"
+        self._plane_calls: list[Callable[..., None]] = [planes[n] for n in ("outlet", floor, "top") if n in planes]
+        self._floor_stress = self.kernels.planes["floor_stress"] if self.solver.floor == "log_law" else None
         self._boundary_calls: list[tuple[Callable[..., None], np.ndarray]] = []
         self.link_counts: dict[str, int] = {}
         for name, (kernel, dtype) in self.kernels.boundaries.items():
@@ -234,6 +261,8 @@ class LbmpySimulation:
                 # Half-way bounce-back: the wall velocity belongs to the link mid-point, half a cell off the centre.
                 z_mid = (z - 1 + 0.5 + 0.5 * stencil[d, 2]) * self.scene.dx
                 index["vel_0"] = self._profile_lattice(z_mid)
+                # The fluctuations of the synthetic turbulence are those of the link's fluid cell.
+                self._inlet_index, self._inlet_yz, self._inlet_mean = index, (y - 1, z - 1), index["vel_0"].copy()
             self._boundary_calls.append((kernel, index))
         ny = self.shape[1]
         # (ghost row, its periodic image, populations) copied before the boundary kernels. The ghost
@@ -261,6 +290,10 @@ class LbmpySimulation:
         for n in range(steps):
             args = self._stream_args[self._parity]
             src = args["src"]
+            if self.inlet_turbulence is not None:
+                self._drive_inlet()
+            if self._floor_stress is not None:  # before the periodic copy, so the ghost rows carry it too
+                self._floor_stress(src=src, fluid=mask, wall_drag=self._wall_drag)
             for ghost, image, pops in rows:
                 src[:, ghost, :, pops] = src[:, image, :, pops]
             for plane in planes:
@@ -275,6 +308,14 @@ class LbmpySimulation:
         self.step += steps
         if sample and steps > 0:
             self._add_velocity()
+
+    def _drive_inlet(self) -> None:
+        """Write this step's inlet velocity, mean profile plus synthetic fluctuation, into the inlet links."""
+        plane = self.inlet_turbulence.plane()
+        index, (y, z) = self._inlet_index, self._inlet_yz
+        index["vel_0"] = self._inlet_mean + plane[0, y, z]
+        index["vel_1"] = plane[1, y, z]
+        index["vel_2"] = plane[2, y, z]
 
     @property
     def pdfs(self) -> np.ndarray:
@@ -295,6 +336,16 @@ class LbmpySimulation:
         self.kernels.moments(src=self.pdfs, rho=self.rho, vel=self.vel)
         self._add_velocity()
 
+    def pop_sums(self) -> tuple[np.ndarray, np.ndarray, int]:
+        """Sums of u ``(3, nx, ny, nz)`` and u.u (fp64 copies) and their samples since the last call; resets them."""
+        count = self.samples - self._popped
+        sum_u = np.moveaxis(self.sum_u[1:-1, 1:-1, 1:-1], -1, 0).copy()
+        sum_uu = self.sum_uu[1:-1, 1:-1, 1:-1].copy()
+        self.sum_u[...] = 0.0
+        self.sum_uu[...] = 0.0
+        self._popped = self.samples
+        return sum_u, sum_uu, count
+
     def moments(self) -> tuple[np.ndarray, np.ndarray]:
         """Current density ``(nx, ny, nz)`` and velocity ``(nx, ny, nz, 3)`` [lattice units], views."""
         self.kernels.moments(src=self.pdfs, rho=self.rho, vel=self.vel)
@@ -310,13 +361,15 @@ class LbmpySimulation:
     def diagnostics_extra(self) -> dict[str, Any]:
         """Kernel and boundary facts for :attr:`Diagnostics.extra`."""
         return {"vectorize": self.kernels.vectorize, "threads": self.kernels.threads, "buffer_cells": self.buffer_cells,
-                "links": self.link_counts, "kernel_load_s": self.kernels.compile_time_s}
+                "links": self.link_counts, "kernel_load_s": self.kernels.compile_time_s,
+                "inlet_turbulence": None if self.inlet_turbulence is None else self.inlet_turbulence.summary()}
 
     def averages(self) -> tuple[np.ndarray, np.ndarray]:
-        """Mean velocity ``(3, nx, ny, nz)`` and TKE ``(nx, ny, nz)`` in lattice units (float64)."""
-        if self.samples == 0:
+        """Mean velocity ``(3, nx, ny, nz)`` and TKE ``(nx, ny, nz)`` in lattice units (float64) of the samples
+        since the last :meth:`pop_sums` (all of them when it was never called)."""
+        if self.samples == self._popped:
             raise CfdError("no samples have been accumulated")
-        n = float(self.samples)
+        n = float(self.samples - self._popped)
         mean = self.sum_u[1:-1, 1:-1, 1:-1] / n
         # k = 1/2 (<u.u> - <u>.<u>); round-off can leave it a hair below 0 in steady cells.
         tke = 0.5 * np.maximum(self.sum_uu[1:-1, 1:-1, 1:-1] / n - (mean * mean).sum(axis=-1), 0.0)
@@ -336,6 +389,9 @@ class LbmpySolver(EngineOptions):
     ----------
     sides
         ``"periodic"`` or ``"free_slip"`` lateral boundaries (y = 0 and y = ny).
+    floor
+        ``"no_slip"`` (bounce-back) or ``"log_law"`` (the wall model over the inflow's roughness z0;
+        needs ``boundary_kernels="fused"``).
     outlet
         ``"fixed_density"`` (rho = 1, default) or ``"extrapolation"``.
     threads
@@ -353,6 +409,7 @@ class LbmpySolver(EngineOptions):
     """
 
     sides: str = "periodic"
+    floor: str = "no_slip"
     outlet: str = "fixed_density"
     threads: int | None = None
     vectorize: str = "auto"
@@ -366,6 +423,10 @@ class LbmpySolver(EngineOptions):
             raise CfdError(f"sides must be one of {SIDES}, got {self.sides!r}")
         if self.outlet not in OUTLETS:
             raise CfdError(f"outlet must be one of {OUTLETS}, got {self.outlet!r}")
+        if self.floor not in FLOORS:
+            raise CfdError(f"floor must be one of {FLOORS}, got {self.floor!r}")
+        if self.floor == "log_law" and self.boundary_kernels != "fused":
+            raise CfdError('floor="log_law" runs on the plane kernels: it needs boundary_kernels="fused"')
         if self.vectorize not in VECTORIZE:
             raise CfdError(f"vectorize must be one of {VECTORIZE}, got {self.vectorize!r}")
         if self.boundary_kernels not in BOUNDARY_KERNELS:
@@ -404,5 +465,6 @@ class LbmpySolver(EngineOptions):
 
     def summary(self) -> dict[str, Any]:
         """Plain-data options for logs and JSON."""
-        return {**self.shared_summary(), "sides": self.sides, "outlet": self.outlet, "threads": self.threads,
+        return {**self.shared_summary(), "sides": self.sides, "floor": self.floor, "outlet": self.outlet,
+                "threads": self.threads,
                 "vectorize": self.vectorize, "boundary_kernels": self.boundary_kernels}

@@ -100,7 +100,9 @@ class _Kernels:
     moments: Callable[..., None]
     accumulate: Callable[..., None]     # velocity field -> fp64 sums of u and u.u
     boundaries: dict[str, tuple[Callable[..., None], np.dtype]]
-    planes: dict[str, Callable[..., None]]  # whole-plane boundary kernels: "floor", "top", "outlet" (fixed density)
+    # whole-plane boundary kernels: "floor", "top", "outlet" (fixed density), and the wall-modelled
+    # floor's "floor_slip" and "floor_stress"
+    planes: dict[str, Callable[..., None]]
     stencil: np.ndarray  # (19, 3) int
     weights: np.ndarray  # (19,) float64
     vectorize: str
@@ -151,6 +153,37 @@ def _plane_boundaries(src: Any, fluid: Any, stencil: Any, weights: Any, outlet: 
     out: dict[str, tuple[Any, Any, bool]] = {}
     floor = [link(d, i, src.center(i)) for i, d in enumerate(dirs) if d[2] == -1]
     out["floor"] = (ps.AssignmentCollection(floor), ps.make_slice[1:-1, 1:-1, 1:2], vector)
+    # The wall-modelled floor's slip part: specular reflection, as the top but mirrored; where the
+    # tangential neighbour it reflects from is not fluid (a building, the inlet or outlet ghost), the
+    # link bounces back instead, as at any other corner of a wall.
+    slip = []
+    for i, d in enumerate(dirs):
+        if d[2] != -1:
+            continue
+        mirror = src[d[0], d[1], 0](dirs.index((-d[0], -d[1], -1)))
+        t = fluid[d[0], d[1], 0]
+        slip.append(link(d, i, t * mirror + (1 - t) * src.center(i)))
+    out["floor_slip"] = (ps.AssignmentCollection(slip), ps.make_slice[1:-1, 1:-1, 1:2], vector)
+    # Its stress part (Schumann's equilibrium wall model): the log law's wall stress for the first
+    # cell's tangential velocity, tau_w = C |u_t| u_t with C = (kappa / ln(z1 / z0))^2 (the run-time
+    # scalar ``wall_drag``), taken out of that cell as a body force; the populations gain the
+    # momentum -tau_w / dz through f_i += 3 w_i c_i . F (first order; no mass).
+    ut = sp.symbols("wall_u_:2")
+    speed = sp.Symbol("wall_speed")
+    drag = sp.Symbol("wall_drag")
+    above = src[0, 0, 1]
+    sub = [ps.Assignment(ut[a], sum(d[a] * above(i) for i, d in enumerate(dirs) if d[a] != 0)) for a in range(2)]
+    sub.append(ps.Assignment(speed, sp.sqrt(ut[0] ** 2 + ut[1] ** 2)))
+    force = [-drag * speed * ut[0], -drag * speed * ut[1]]
+    stress = []
+    for i, d in enumerate(dirs):
+        if d[0] == 0 and d[1] == 0:
+            continue
+        w = sp.nsimplify(weights[i])
+        gain = 3 * w * (d[0] * force[0] + d[1] * force[1])
+        stress.append(ps.Assignment(src.center(i), src.center(i) + fluid.center * gain))
+    out["floor_stress"] = (ps.AssignmentCollection(stress, subexpressions=sub), ps.make_slice[1:-1, 1:-1, 1:2],
+                           vector)
     # Free slip: the population leaving upwards comes back with its z component reversed, from the
     # tangential neighbour it would have reached (lbmpy's FreeSlip with normal -z).
     top = [link(d, i, src[d[0], d[1], 0](dirs.index((-d[0], -d[1], 1)))) for i, d in enumerate(dirs) if d[2] == 1]

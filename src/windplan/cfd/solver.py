@@ -10,6 +10,13 @@ value of velocity and TKE, and a value a training loss can digest (NaN would poi
 Use :attr:`FlowResult.solid` to tell them apart from fluid cells at rest. Values the engines
 keep on boundary nodes are never physical and never reach the output.
 
+Every run also measures the sampling error of its averages (:mod:`windplan.cfd.convergence`):
+:attr:`FlowResult.stderr` holds the standard error of each channel and :attr:`FlowResult.averaging`
+the start-up and averaging lengths, the relative errors and, for a schedule with ``converge``,
+whether the targets were met. A run that reaches its cap unconverged is stable but flagged
+(``averaging.converged`` False, with the reason); its caller keeps or rejects it as the
+schedule says (``converge.on_unconverged``).
+
 A physically unstable run does not raise: it returns a :class:`FlowResult` whose
 ``diagnostics.stable`` is False with the reason, and whose fields are all NaN so that nothing
 downstream can use them by accident. Callers must reject such results (``result.stable``).
@@ -28,12 +35,13 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
+from windplan.cfd.convergence import BatchMeans, BatchStatistics, mser_truncation
 from windplan.cfd.errors import CfdError, EngineFailure
 from windplan.cfd.inflow import Inflow
-from windplan.cfd.schedule import Schedule
+from windplan.cfd.schedule import Convergence, Schedule, flow_through_steps
 from windplan.cfd.units import LatticeUnits
 from windplan.conventions import FIELD_CHANNELS
-from windplan.geometry.rotation import fields_to_world, to_model_frame
+from windplan.geometry.rotation import fields_to_world, to_model_frame, variances_to_world
 from windplan.geometry.scene import Scene
 
 Progress = Callable[[int, int], None]
@@ -109,6 +117,60 @@ class Diagnostics:
         return out
 
 
+#: Batches the sampling error of a fixed schedule rests on (``B`` to ``2 B``).
+FIXED_SCHEDULE_BATCHES: int = 16
+
+
+@dataclass
+class Averaging:
+    """How a run's time averages were taken, and how good they are.
+
+    Attributes
+    ----------
+    mode
+        ``"fixed"`` (the schedule's window) or ``"converge"`` (until the targets were met).
+    startup_steps
+        Steps before the first averaged sample's batch (the start-up; detected in ``converge`` mode).
+    averaging_steps
+        Steps covered by the averages.
+    steps_per_flow_through
+        Steps for the reference speed to cross the domain (turns the two above into flow-throughs).
+    samples, batches
+        Samples in the averages and the batches their errors rest on.
+    relative_error
+        Channel -> relative sampling error ``||se|| / ||mean||`` over the fluid.
+    converged
+        ``converge`` mode: whether every target was met (None for a fixed schedule).
+    reason
+        Why averaging stopped (targets met, the cap, the fixed window).
+    """
+
+    mode: str
+    startup_steps: int
+    averaging_steps: int
+    steps_per_flow_through: float
+    samples: int
+    batches: int
+    relative_error: dict[str, float]
+    converged: bool | None
+    reason: str
+
+    @property
+    def startup_flow_throughs(self) -> float:
+        return self.startup_steps / self.steps_per_flow_through
+
+    @property
+    def averaging_flow_throughs(self) -> float:
+        return self.averaging_steps / self.steps_per_flow_through
+
+    def as_dict(self) -> dict[str, Any]:
+        out = asdict(self)
+        out["startup_flow_throughs"] = round(self.startup_flow_throughs, 3)
+        out["averaging_flow_throughs"] = round(self.averaging_flow_throughs, 3)
+        out["relative_error"] = {k: float(v) for k, v in self.relative_error.items()}
+        return out
+
+
 @dataclass
 class FlowResult:
     """Time-averaged flow over a scene, in the world frame of that scene.
@@ -127,6 +189,11 @@ class FlowResult:
         The schedule that was asked for.
     diagnostics
         Steps, timing, stability verdict and lattice statistics.
+    stderr
+        float32 ``(4, nx, ny, nz)``: the standard error of each channel of ``fields`` [its unit],
+        world frame, 0 in solid cells; None for unstable runs and still air.
+    averaging
+        How the averages were taken and their relative sampling errors (None when unstable).
     """
 
     fields: np.ndarray
@@ -134,6 +201,8 @@ class FlowResult:
     inflow: Inflow
     schedule: Schedule
     diagnostics: Diagnostics
+    stderr: np.ndarray | None = None
+    averaging: Averaging | None = None
 
     @property
     def stable(self) -> bool:
@@ -240,6 +309,17 @@ def world_result(
     return world
 
 
+def world_stderr(model_scene: Scene, world_scene: Scene, stderr: np.ndarray, units: LatticeUnits) -> np.ndarray:
+    """Model-frame lattice standard errors ``(4, ...)`` (u, v, w, k) -> world-frame SI ``(4, nx, ny, nz)`` float32."""
+    var = np.empty((4, *model_scene.shape), dtype=np.float64)
+    var[:3] = units.velocity_to_physical(stderr[:3]) ** 2
+    var[3] = units.tke_to_physical(stderr[3]) ** 2
+    var[:, model_scene.occupancy] = 0.0
+    world = variances_to_world(var.astype(np.float32), model_scene)
+    world[:, world_scene.occupancy] = 0.0
+    return np.sqrt(np.maximum(world, 0.0)).astype(np.float32)
+
+
 def unstable_fields(scene: Scene) -> np.ndarray:
     """All-NaN ``(4, nx, ny, nz)`` float32 fields for a rejected run."""
     return np.full((4, *scene.shape), np.nan, dtype=np.float32)
@@ -249,7 +329,10 @@ def still_air_result(scene: Scene, inflow: Inflow, schedule: Schedule, engine: s
     """Exact still-air solution (zero flow) without time stepping."""
     diag = Diagnostics(engine=engine, stable=True, reason="stable", units=units.summary(),
                        extra={"still_air": "incident speed 0 m/s: exact zero fields, no time steps"})
-    return FlowResult(np.zeros((4, *scene.shape), dtype=np.float32), scene, inflow, schedule, diag)
+    zeros = np.zeros((4, *scene.shape), dtype=np.float32)
+    averaging = Averaging("exact", 0, 0, math.inf, 0, 0, dict.fromkeys(FIELD_CHANNELS, 0.0),
+                          None if schedule.converge is None else True, "still air: the exact solution")
+    return FlowResult(zeros, scene, inflow, schedule, diag, stderr=zeros.copy(), averaging=averaging)
 
 
 @dataclass(frozen=True)
@@ -310,6 +393,11 @@ class Simulation(Protocol):
 
     def averages(self) -> tuple[np.ndarray, np.ndarray]: ...
 
+    def pop_sums(self) -> tuple[np.ndarray, np.ndarray, int]:
+        """The running sums of u ``(3, nx, ny, nz)`` and u.u ``(nx, ny, nz)`` (fp64 copies) and their
+        sample count since the last call; the sums restart from zero."""
+        ...
+
     def diagnostics_extra(self) -> dict[str, Any]:
         """Engine-specific set-up facts for :attr:`Diagnostics.extra` (plain data)."""
         ...
@@ -350,18 +438,25 @@ def solve_with(solver: EngineSolver, scene: Scene, inflow: Inflow, schedule: Sch
 def run_schedule(sim: Simulation, model_scene: Scene, scene: Scene, inflow: Inflow, schedule: Schedule,
                  diag: Diagnostics, t_setup: float, first_run_compiles: bool = False,
                  progress: Progress | None = None) -> FlowResult:
-    """Step ``sim`` through ``schedule`` (averaging, stability checks) and turn it into a :class:`FlowResult`.
+    """Step ``sim`` through ``schedule`` (averaging in batches, stability checks) into a :class:`FlowResult`.
 
-    Shared by the engines; ``sim.check()`` returns a :class:`StabilityCheck`. A physical
-    instability ends the run with ``stable=False`` and the reason; an exception inside the
-    engine raises :class:`EngineFailure` naming the step. ``t_setup`` is when set-up began
-    (``time.perf_counter()``); with ``first_run_compiles`` the first call of ``sim.run``
-    (a JIT compilation) also counts as set-up. ``progress(step, total_steps)`` is called
-    after every stretch of steps (sampling and checking points).
+    Shared by the engines; ``sim.check()`` returns a :class:`StabilityCheck`. A fixed schedule
+    averages its window; one with ``converge`` samples from its shortest start-up on, detects
+    the end of the start-up, and stops once the sampling errors meet the targets or at the cap
+    (:mod:`windplan.cfd.convergence`). A physical instability ends the run with ``stable=False``
+    and the reason; an exception inside the engine raises :class:`EngineFailure` naming the
+    step. ``t_setup`` is when set-up began (``time.perf_counter()``); with
+    ``first_run_compiles`` the first call of ``sim.run`` (a JIT compilation) also counts as
+    set-up. ``progress(step, total_steps)`` is called after every stretch of steps.
     """
+    conv = schedule.converge
     samples = {int(s) for s in schedule.sample_steps}
     events = sorted(samples | set(range(schedule.check_every, schedule.total_steps + 1, schedule.check_every))
                     | {schedule.total_steps})
+    batches = BatchMeans(sim.fluid, batches=conv.batches if conv is not None else FIXED_SCHEDULE_BATCHES)
+    per_batch = max(1, conv.batch_steps // schedule.average_every) if conv is not None else 1
+    watcher = _ConvergenceWatch(conv, batches) if conv is not None else None
+    in_batch, batch_start = 0, schedule.average_start - schedule.average_every
     lo, hi, peak = math.inf, -math.inf, 0.0
     t0 = time.perf_counter()
     first_run_s = 0.0
@@ -371,6 +466,16 @@ def run_schedule(sim: Simulation, model_scene: Scene, scene: Scene, inflow: Infl
             sim.run(event - sim.step, sample=event in samples)
             if n == 0:
                 first_run_s = time.perf_counter() - t0
+            if event in samples:
+                in_batch += 1
+                if in_batch >= per_batch:
+                    merged_before = len(batches)
+                    batches.add(*sim.pop_sums(), start=batch_start, end=event)
+                    if len(batches) < merged_before:  # pairs merged: later batches are twice as long
+                        per_batch *= 2
+                    in_batch, batch_start = 0, event
+                    if watcher is not None and watcher.done(event):
+                        break
             if event % schedule.check_every == 0 or event == schedule.total_steps:
                 res = sim.check()
                 diag.density_history.append((res.step, res.density_mean))
@@ -382,6 +487,8 @@ def run_schedule(sim: Simulation, model_scene: Scene, scene: Scene, inflow: Infl
                     break
             if progress is not None:
                 progress(sim.step, schedule.total_steps)
+        if diag.stable and in_batch:
+            batches.add(*sim.pop_sums(), start=batch_start, end=sim.step)
     except (KeyboardInterrupt, EngineFailure):
         raise
     except Exception as exc:  # a bug or out of memory: says nothing about the flow, so never a rejection
@@ -398,8 +505,68 @@ def run_schedule(sim: Simulation, model_scene: Scene, scene: Scene, inflow: Infl
     diag.peak_lattice_velocity = peak
     if not diag.stable:
         return FlowResult(unstable_fields(scene), scene, inflow, schedule, diag)
-    mean, tke = sim.averages()
-    if not (np.isfinite(mean[:, sim.fluid]).all() and np.isfinite(tke[sim.fluid]).all()):
+    if watcher is not None:
+        watcher.finish()
+    stats = batches.statistics()
+    if not (np.isfinite(stats.mean[:, sim.fluid]).all() and np.isfinite(stats.tke[sim.fluid]).all()):
         diag.stable, diag.reason = False, "non-finite time averages"
         return FlowResult(unstable_fields(scene), scene, inflow, schedule, diag)
-    return FlowResult(world_result(model_scene, scene, mean, tke, sim.units), scene, inflow, schedule, diag)
+    per_flow_through = flow_through_steps(model_scene.extent[0], inflow.speed, sim.units)
+    averaging = _averaging_record(stats, batches, schedule, watcher, per_flow_through)
+    diag.extra["averaging"] = averaging.as_dict()
+    return FlowResult(world_result(model_scene, scene, stats.mean, stats.tke, sim.units), scene, inflow, schedule,
+                      diag, stderr=world_stderr(model_scene, scene, stats.stderr, sim.units), averaging=averaging)
+
+
+class _ConvergenceWatch:
+    """The ``converge`` schedule's decisions at each closed batch: start-up detected, targets met."""
+
+    def __init__(self, conv: Convergence, batches: BatchMeans) -> None:
+        self.conv, self.batches = conv, batches
+        self.steady = False
+        self.converged = False
+        self.errors: dict[str, float] = {}
+        self._checked_at = 0
+
+    def done(self, step: int) -> bool:
+        b, conv = self.batches, self.conv
+        if not self.steady:
+            drop = b.startup_batches()
+            if drop is None:
+                return False
+            b.drop_first(drop)
+            self.steady = True
+        averaged = step - b.first_step
+        # Checking costs a pass over every batch: do it when the averaging has grown by a tenth.
+        if len(b) < conv.batches or averaged < conv.min_average_steps or averaged < 1.1 * self._checked_at:
+            return False
+        self._checked_at = averaged
+        self.errors = b.statistics().relative_error
+        self.converged = all(self.errors[c] <= t for c, t in conv.targets.items())
+        return self.converged
+
+    def finish(self) -> None:
+        """At the cap: the start-up MSER would cut if the run never became steady, so the estimate is the best kept."""
+        if not self.steady and len(self.batches) > 1:
+            drop = min(max(mser_truncation(x) for x in self.batches.observables()), len(self.batches) - 2)
+            self.batches.drop_first(max(drop, 0))
+
+
+def _averaging_record(stats: BatchStatistics, batches: BatchMeans, schedule: Schedule,
+                      watcher: _ConvergenceWatch | None, per_flow_through: float) -> Averaging:
+    errors = stats.relative_error
+    start = batches.first_step
+    common = {"startup_steps": start, "averaging_steps": batches.ends[-1] - start,
+                  "steps_per_flow_through": per_flow_through, "samples": stats.samples, "batches": stats.batches,
+                  "relative_error": errors}
+    if watcher is None:
+        return Averaging("fixed", converged=None, reason="the schedule's fixed window", **common)
+    targets = schedule.converge.targets
+    missed = {c: t for c, t in targets.items() if errors[c] > t}
+    if not missed:
+        return Averaging("converge", converged=True, reason="sampling errors met their targets", **common)
+    why = ", ".join(f"{c} {errors[c]:.1%} > {t:.1%}" for c, t in missed.items())
+    steady = "" if watcher.steady else "; the flow was never detected statistically steady"
+    return Averaging("converge", converged=False,
+                     reason=f"unconverged at the cap of {schedule.total_steps} steps "
+                            f"({schedule.total_steps / per_flow_through:.1f} flow-throughs): {why}{steady}", **common)

@@ -279,6 +279,7 @@ class XlbSimulation:
         nx, ny, nz = self.shape
         self.step = 0
         self.samples = 0
+        self._popped = 0  # samples already handed out by pop_sums
         occ = np.asarray(model_scene.occupancy, dtype=bool)
         self.fluid = ~occ
         # Interior fluid nodes: the inlet and outlet planes carry imposed or auxiliary values.
@@ -404,15 +405,31 @@ class XlbSimulation:
         return {"lattice": self.solver.lattice_name, "devices": self.runner.devices, "buffer_cells": self.buffer_cells,
                 "links": self.link_counts, "operator_build_s": self.runner.build_time_s}
 
+    def pop_sums(self) -> tuple[np.ndarray, np.ndarray, int]:
+        """Sums of u ``(3, nx, ny, nz)`` and u.u (fp64) and their samples since the last call; resets them.
+
+        The inlet and outlet planes copy their interior neighbours, as in :meth:`averages`.
+        """
+        count = self.samples - self._popped
+        sum_u, sum_uu = self.sum_u.copy(), self.sum_uu.copy()
+        for plane, neighbour in ((0, 1), (-1, -2)):
+            sum_u[:, plane] = sum_u[:, neighbour]
+            sum_uu[plane] = sum_uu[neighbour]
+        self.sum_u[...] = 0.0
+        self.sum_uu[...] = 0.0
+        self._popped = self.samples
+        return sum_u, sum_uu, count
+
     def averages(self) -> tuple[np.ndarray, np.ndarray]:
-        """Mean velocity ``(3, nx, ny, nz)`` and TKE ``(nx, ny, nz)`` in lattice units (float64).
+        """Mean velocity ``(3, nx, ny, nz)`` and TKE ``(nx, ny, nz)`` in lattice units (float64) of the samples
+        since the last :meth:`pop_sums`.
 
         The inlet and outlet planes copy their interior neighbours (their own values are imposed
         by, or hold auxiliary data of, the boundary conditions).
         """
-        if self.samples == 0:
+        if self.samples == self._popped:
             raise CfdError("no samples have been accumulated")
-        n = float(self.samples)
+        n = float(self.samples - self._popped)
         mean = self.sum_u / n
         tke = 0.5 * np.maximum(self.sum_uu / n - (mean * mean).sum(axis=0), 0.0)
         for plane, neighbour in ((0, 1), (-1, -2)):
@@ -476,6 +493,11 @@ class XlbSolver(EngineOptions):
 
     def model_scene(self, scene: Scene, inflow: Inflow) -> Scene:
         """``scene`` rotated into the model frame of ``inflow``, checked against the inlet, sponge and outlet."""
+        if inflow.turbulence is not None:
+            # XLB 0.3.1's velocity boundary conditions evaluate their profile once (aux_data_init on the JAX
+            # path) and take no time argument, so this engine cannot impose a fluctuating inlet.
+            raise CfdError("the xlb engine takes no turbulent inlet (XLB 0.3.1's velocity boundary conditions hold "
+                           "a fixed profile): use cfd/engine=lbmpy, or the laminar inlet (inflow.turbulence=null)")
         model = model_scene_for(scene, inflow)
         check_model_domain(model, self.buffer_cells_for(model.shape[0]), self.inlet_clearance)
         if model.occupancy[-1].any():

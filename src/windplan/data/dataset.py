@@ -21,7 +21,16 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset
 
-from windplan.cfd.shards import ARRAYS, SAMPLE_ATTRS, Sample, ShardError, check_header, list_shards, read_group
+from windplan.cfd.shards import (
+    ARRAYS,
+    ERROR_ARRAYS,
+    Sample,
+    ShardError,
+    check_header,
+    list_shards,
+    read_group,
+    required_attrs,
+)
 from windplan.data.errors import DataError
 from windplan.data.frames import model_frame_sample
 from windplan.data.transforms import fit_grid, mirror_y
@@ -67,9 +76,12 @@ def _ref_of(group: Any, path: Path) -> SampleRef:
     if missing:
         raise ShardError(f"{where}: missing arrays {missing}")
     attrs = dict(group.attrs)
-    absent = [key for key in SAMPLE_ATTRS if key not in attrs]
+    version = int(attrs.get("schema_version", 1))
+    absent = [key for key in required_attrs(version) if key not in attrs]
     if absent:
         raise ShardError(f"{where}: missing attributes {absent}")
+    if version >= 2 and any(name not in group for name in ERROR_ARRAYS):
+        raise ShardError(f"{where}: missing arrays {[n for n in ERROR_ARRAYS if n not in group]}")
     if attrs["verdict"] != "stable":
         raise ShardError(f"{where}: verdict {attrs['verdict']!r}")
     shapes = {name: tuple(group[name].shape) for name in ARRAYS}

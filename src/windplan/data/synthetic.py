@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from windplan.cfd.shards import Sample, sample_attrs, write_shard
+from windplan.cfd.shards import Sample, exact_error_attrs, sample_attrs, write_shard
 from windplan.geometry.rotation import fields_to_world, to_model_frame
 from windplan.geometry.scene import Scene
 from windplan.geometry.sdf import signed_distance
@@ -98,8 +98,10 @@ def write_synthetic_dataset(
             attrs = sample_attrs(speed=float(speed), wind_from_deg=wfrom, dx=dx, grid=list(grid),
                                  origin=[0.0, 0.0, 0.0], geometry_source={"kind": "synthetic", "seed": seed},
                                  geometry_id=f"geom-{g}", engine="synthetic", engine_version="0",
-                                 schedule={"steps": 0}, seed=seed, wall_time_s=0.0, verdict="stable")
-            samples.append(Sample(f"g{g:03d}-s{j:02d}", signed_distance(occ, dx), occ, fields, attrs))
+                                 schedule={"steps": 0}, seed=seed, wall_time_s=0.0, verdict="stable",
+                                 **exact_error_attrs())
+            samples.append(Sample(f"g{g:03d}-s{j:02d}", signed_distance(occ, dx), occ, fields, attrs,
+                                  stderr=np.zeros_like(fields)))
     directory = Path(directory)
     paths = []
     for n, start in enumerate(range(0, len(samples), samples_per_shard)):

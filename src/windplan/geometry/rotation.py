@@ -104,9 +104,12 @@ def model_cells_inside_world(world_scene: Scene, wind_from_deg: float) -> np.nda
     return np.repeat(inside[:, :, None], nz, axis=2)
 
 
-def _turn_fields(fields: np.ndarray, scene: Scene, angle_deg: float, vector_channels: tuple[int, int]) -> np.ndarray:
+def _turn_fields(fields: np.ndarray, scene: Scene, angle_deg: float, vector_channels: tuple[int, int],
+                 variances: bool = False) -> np.ndarray:
     """Fields on ``scene``'s grid seen from a frame turned by ``-angle_deg``: trilinear resampling
-    at the centres rotated by ``-angle_deg``, horizontal vectors rotated by ``+angle_deg``."""
+    at the centres rotated by ``-angle_deg``, horizontal vectors rotated by ``+angle_deg`` (with
+    ``variances``, the channels are variances of independent components, which mix with the
+    squared rotation matrix)."""
     arr = np.asarray(fields, dtype=np.float32)
     if arr.ndim != 4 or arr.shape[1:] != scene.shape:
         raise GeometryError(f"fields must be (channels, {', '.join(map(str, scene.shape))}), got {arr.shape}")
@@ -122,6 +125,8 @@ def _turn_fields(fields: np.ndarray, scene: Scene, angle_deg: float, vector_chan
     out = np.stack([ndimage.map_coordinates(ch, coords, order=1, mode="nearest") for ch in arr])
     a, b = vector_channels
     rot = _rotation(angle_deg)
+    if variances:
+        rot = rot**2
     ua, ub = out[a].copy(), out[b].copy()
     out[a] = rot[0, 0] * ua + rot[0, 1] * ub
     out[b] = rot[1, 0] * ua + rot[1, 1] * ub
@@ -146,6 +151,15 @@ def fields_to_world(fields: np.ndarray, model_scene: Scene, vector_channels: tup
     interpolation; world cells outside the model domain take the nearest model value.
     """
     return _turn_fields(fields, model_scene, model_scene.rotation_deg, vector_channels)
+
+
+def variances_to_world(variances: np.ndarray, model_scene: Scene, vector_channels: tuple[int, int] = (0, 1)) -> np.ndarray:
+    """:func:`fields_to_world` for variances ``(channels, nx, ny, nz)`` of u, v, ... [(m/s)^2, ...].
+
+    The horizontal components' variances mix with the squared rotation matrix (their covariance,
+    which the engines do not keep, is taken as 0).
+    """
+    return _turn_fields(variances, model_scene, model_scene.rotation_deg, vector_channels, variances=True)
 
 
 def fields_to_model(fields: np.ndarray, world_scene: Scene, wind_from_deg: float,
