@@ -4,13 +4,14 @@
     python bench/lbm.py --drift              # also: mean-density drift of the outlet treatments
     python bench/lbm.py --threads 1 --repeats 9
     python bench/lbm.py --xlb-steps 20       # XLB (if installed) in the same run, and the lbmpy/XLB ratio
-    python bench/lbm.py --threads 1 --only-campaign   # just the campaign samples, old vs new boundary path
+    python bench/lbm.py --threads 1 --only-campaign   # just the campaign samples, dataset-v2 vs v3 engine path
 
 Campaign samples: whole ``solve`` calls at the dataset's grids (40 x 24 x 24 tunnel at 0.125 m,
-64 x 64 x 32 city at 4 m; 4 flow-throughs, averages over the last 2 every 0.02), with the
-reference boundary path (``boundary_kernels="index"``, the vector target ``auto`` chose before
-it went per grid) and the default one alternating in the same process; set-up (index lists,
-arrays) is inside each sample, kernel loading is not (a campaign process loads them once).
+64 x 64 x 32 city at 4 m; 4 flow-throughs, averages over the last 2 every 0.02), with the engine
+path that made dataset-v2 (AVX-512 kernels where 16 lanes divide nx, bounce-back floor, laminar
+inlet) and dataset-v3's (AVX2 kernels, log-law floor, turbulent inlet) alternating
+in the same process; set-up (index lists, arrays) is inside each sample, kernel loading is not
+(a campaign process loads them once).
 
 The CPU may be shared: every figure is the best and the median of ``--repeats`` timed blocks,
 and the averaging overhead is measured in alternating pairs (plain block, block sampled every
@@ -56,19 +57,29 @@ def _loadavg() -> str:
 
 
 def campaign_samples(threads: int, repeats: int) -> None:
-    """Wall time per campaign sample, reference (index-list boundaries) against the default path, alternating."""
-    from windplan.cfd.lbmpy_engine import LbmpySolver
-    from windplan.cfd.lbmpy_kernels import _resolve_vectorize
+    """Wall time per campaign sample: dataset-v2's engine path against dataset-v3's, alternating in one process.
 
-    paths = {"index": LbmpySolver(threads=threads, boundary_kernels="index", vectorize=_resolve_vectorize("auto")),
-             "fused": LbmpySolver(threads=threads)}
-    cases = [("tunnel", tunnel_scene(), Inflow(3.0, z0=0.002, z_ref=1.0)),
-             ("city", city_scene((64, 64, 32)), Inflow(4.0, wind_from_deg=250.0, z0=0.5, z_ref=10.0))]
+    v2: AVX-512 kernels where 16 lanes divide nx (how ``auto`` chose then), bounce-back floor,
+    laminar inlet (what made dataset-v2). v3: ``auto`` (AVX2), the log-law floor and the
+    synthetic turbulent inlet (what makes dataset-v3). The same 4 flow-through schedule, so
+    the ratio is per cell update.
+    """
+    from windplan.cfd.lbmpy_engine import LbmpySolver
+    from windplan.cfd.lbmpy_kernels import _cpu_flags
+
+    def v2_vectorize(nx: int) -> str:  # how `auto` chose for dataset-v2: AVX-512 where 16 lanes divide nx
+        return "avx512" if "avx512f" in _cpu_flags() and nx % 16 == 0 else "avx"
+    cases = [("tunnel", tunnel_scene(), {"z0": 0.002, "z_ref": 1.0}, 3.0, 270.0, "tunnel"),
+             ("city", city_scene((64, 64, 32)), {"z0": 0.5, "z_ref": 10.0}, 4.0, 250.0, "en1991")]
     print(f"\nCampaign samples ({threads} thread(s), 4 flow-throughs, averages over the last 2 every 0.02; "
           f"best and median of {repeats}, the two paths alternating):")
-    for name, scene, inflow in cases:
-        units = inflow.lattice_units(scene.dx, scene.extent[2])
-        schedule = Schedule.from_flow_throughs(4, 2, 0.02, flow_through_steps(scene.extent[0], inflow.speed, units))
+    for name, scene, log_law, speed, direction, turbulence in cases:
+        inflows = {"v2": Inflow(speed, wind_from_deg=direction, **log_law),
+                   "v3": Inflow(speed, wind_from_deg=direction, turbulence=turbulence, **log_law)}
+        paths = {"v2": LbmpySolver(threads=threads, vectorize=v2_vectorize(scene.shape[0])),
+                 "v3": LbmpySolver(threads=threads, floor="log_law")}
+        units = inflows["v2"].lattice_units(scene.dx, scene.extent[2])
+        schedule = Schedule.from_flow_throughs(4, 2, 0.02, flow_through_steps(scene.extent[0], speed, units))
         for solver in paths.values():
             solver.kernels(scene.shape[0])  # loaded once per campaign process, as there
         walls: dict[str, list[float]] = {k: [] for k in paths}
@@ -78,7 +89,7 @@ def campaign_samples(threads: int, repeats: int) -> None:
         for _ in range(repeats):
             for key, solver in paths.items():
                 t0 = time.perf_counter()
-                res = solver.solve(scene, inflow, schedule)
+                res = solver.solve(scene, inflows[key], schedule)
                 walls[key].append(time.perf_counter() - t0)
                 setups[key].append(res.diagnostics.setup_time_s)
                 mlups[key].append(res.diagnostics.mlups)
@@ -87,12 +98,12 @@ def campaign_samples(threads: int, repeats: int) -> None:
         nx, ny, nz = scene.shape
         for key, solver in paths.items():
             vec = solver.kernels(nx).vectorize
-            print(f"  {name} {nx}x{ny}x{nz}, {schedule.total_steps} steps, {key:<5} [{vec}]: "
+            print(f"  {name} {nx}x{ny}x{nz}, {schedule.total_steps} steps, {key} [{vec}]: "
                   f"{min(walls[key]):.2f} s best, {statistics.median(walls[key]):.2f} s median per sample "
                   f"(set-up {statistics.median(setups[key]) * 1e3:.0f} ms); stepping {statistics.median(mlups[key]):.1f} "
                   f"MLUPS median")
-        print(f"  {name}: index / fused wall per sample {min(walls['index']) / min(walls['fused']):.2f}x (best vs best), "
-              f"{statistics.median(walls['index']) / statistics.median(walls['fused']):.2f}x (median vs median); "
+        print(f"  {name}: v2 / v3 wall per sample {min(walls['v2']) / min(walls['v3']):.2f}x (best vs best), "
+              f"{statistics.median(walls['v2']) / statistics.median(walls['v3']):.2f}x (median vs median); "
               f"/proc/loadavg {' -> '.join(loads)}")
 
 

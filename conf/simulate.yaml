@@ -17,5 +17,10 @@ seed: 0
 schedule:
   preset: cpu             # paper (3e5 steps, averages every 2,000 from 1.5e5), cpu or test
   flow_throughs: null     # or [total, average_start, average_every] in flow-through times
+  # Run until converged instead (needs flow_throughs = [cap, shortest start-up, sample interval]):
+  #   'schedule.flow_throughs=[40,1,0.02]' '+schedule.converge={targets:{u:0.01,k:0.1}}'
+  # keys: targets (channel -> relative sampling error), min_average and batch [flow-throughs],
+  # batches (16), on_unconverged (flag | reject); see windplan.cfd.schedule.Convergence.
+  converge: null
 flow_dtype: float32       # u, v, w, k in the shard: float32 or float16
 progress: true

@@ -32,6 +32,7 @@ auto:
 inflow:
   z0: 0.5               # [m] roughness length
   z_ref: 10.0           # [m] height where the profile equals `speed`
+  turbulence: en1991    # the atmosphere of EN 1991-1-4 over z0 (windplan.cfd.turbulence; null = laminar)
 proximity_sigma_m: 8.0    # [m] width of the challenge's obstacle-proximity kernel
 clearance_m: 2.0          # [m] kept from buildings and the floor
 v_max: 5.0                # [m/s] a small multicopter's cruise in a city

@@ -21,6 +21,7 @@ goal: null
 inflow:
   z0: 0.002             # [m] roughness length
   z_ref: 1.0            # [m] height where the profile equals `speed`
+  turbulence: tunnel    # synthetic inlet turbulence (windplan.cfd.turbulence.PRESETS; null = the paper's laminar inlet)
 proximity_sigma_m: 0.15   # [m] width of the challenge's obstacle-proximity kernel
 clearance_m: 0.1          # [m] vehicle radius with prop guards plus a margin
 v_max: 0.5                # [m/s] a Crazyflie in the tunnel

@@ -288,13 +288,15 @@ def test_fused_boundaries_match_the_index_list_kernels(sides, outlet, buffer_cel
         assert np.abs(new - ref).max() < 2e-5 * scale
 
 
-def test_auto_vectorisation_avoids_a_scalar_remainder(monkeypatch):
-    """On AVX-512 CPUs ``auto`` takes AVX2 where 8 but not 16 cells divide nx (the 40-cell tunnel grids)."""
+def test_auto_vectorisation_takes_avx2_wherever_the_cpu_has_it(monkeypatch):
+    """The memory-bound kernel gains nothing from wider vectors: ``auto`` is AVX2 on every grid, AVX-512 only
+    on a CPU without AVX2, scalar without either; an explicit choice is honoured."""
     from windplan.cfd import lbmpy_kernels
 
     monkeypatch.setattr(lbmpy_kernels, "_cpu_flags", lambda: {"avx512f", "avx2", "fma"})
-    assert [lbmpy_kernels._resolve_vectorize("auto", nx) for nx in (40, 64, 256, 44, None)] == \
-        ["avx", "avx512", "avx512", "avx512", "avx512"]
+    assert [lbmpy_kernels._resolve_vectorize("auto", nx) for nx in (40, 64, 256, 44, None)] == ["avx"] * 5
     assert lbmpy_kernels._resolve_vectorize("avx512", 40) == "avx512"
-    monkeypatch.setattr(lbmpy_kernels, "_cpu_flags", lambda: {"avx2", "fma"})
-    assert lbmpy_kernels._resolve_vectorize("auto", 64) == "avx"
+    monkeypatch.setattr(lbmpy_kernels, "_cpu_flags", lambda: {"avx512f"})
+    assert lbmpy_kernels._resolve_vectorize("auto", 64) == "avx512"
+    monkeypatch.setattr(lbmpy_kernels, "_cpu_flags", lambda: {"sse2"})
+    assert lbmpy_kernels._resolve_vectorize("auto", 64) == "none"

@@ -82,3 +82,22 @@ def test_campaign_scales_out_with_the_submitit_local_launcher(tmp_path):
                                "towers-tunnel-s0-000", "towers-tunnel-s0-001"]
     assert {p.name.split("-")[1] for p in list_shards(out)} == {"p000", "p001"}  # both parts wrote
     assert len(list((tmp_path / "multirun").glob("*/campaign_summary.json"))) == 2
+
+
+def test_a_converged_turbulent_run_records_its_errors(tmp_path):
+    cfg = _compose(["scenario=scenario1", "scenario.dx=0.25", "speed=4.0", "cfd.engine.options.threads=1",
+                    "schedule.flow_throughs=[30,1,0.02]", "+schedule.converge={targets:{u:0.05,k:0.6},min_average:2}",
+                    "progress=false", f"paths.output_dir={tmp_path}"])
+    diag = run(cfg)
+    averaging = diag["extra"]["averaging"]
+    assert averaging["converged"] is True and averaging["averaging_flow_throughs"] >= 2.0
+    (sample,) = iter_samples(tmp_path / "flow.h5")
+    assert sample.attrs["converged"] == 1 and sample.sampling_error["k"] <= 0.6 and sample.stderr is not None
+    assert json.loads(sample.attrs["inflow"])["turbulence"]["profile"] == "uniform"  # the tunnel preset
+
+
+def test_converge_without_flow_throughs_is_a_one_line_error(tmp_path):
+    cfg = _compose(["scenario=scenario1", "+schedule.converge={targets:{k:0.1}}", f"paths.output_dir={tmp_path}"])
+    with pytest.raises(CfdError, match="schedule.converge needs schedule.flow_throughs"):
+        run(cfg)
+    assert not (tmp_path / "flow.h5").exists()

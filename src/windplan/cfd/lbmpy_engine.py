@@ -310,12 +310,26 @@ class LbmpySimulation:
             self._add_velocity()
 
     def _drive_inlet(self) -> None:
-        """Write this step's inlet velocity, mean profile plus synthetic fluctuation, into the inlet links."""
-        plane = self.inlet_turbulence.plane()
-        index, (y, z) = self._inlet_index, self._inlet_yz
-        index["vel_0"] = self._inlet_mean + plane[0, y, z]
-        index["vel_1"] = plane[1, y, z]
-        index["vel_2"] = plane[2, y, z]
+        """Write this step's inlet velocity, mean profile plus synthetic fluctuation, into the inlet links.
+
+        Per generated plane the links' values and their change to the next plane are gathered
+        once; per step only ``start + frac * change`` is written (3 strided stores).
+        """
+        inlet = self.inlet_turbulence
+        frac, new = inlet.advance_step()
+        if new:
+            index, (y, z) = self._inlet_index, self._inlet_yz
+            flat = y * self.shape[2] + z
+            prev = inlet.previous.reshape(3, -1)[:, flat]
+            nxt = inlet.next.reshape(3, -1)[:, flat]
+            prev[0] += self._inlet_mean
+            nxt[0] += self._inlet_mean
+            self._inlet_links = (prev.astype(np.float32), (nxt - prev).astype(np.float32),
+                                 [index[name] for name in ("vel_0", "vel_1", "vel_2")], np.empty(flat.size, np.float32))
+        start, change, targets, scratch = self._inlet_links
+        for i, target in enumerate(targets):
+            np.multiply(change[i], np.float32(frac), out=scratch)
+            np.add(scratch, start[i], out=target)
 
     @property
     def pdfs(self) -> np.ndarray:

@@ -33,22 +33,23 @@ def _cpu_flags() -> set[str]:
 
 
 def _resolve_vectorize(choice: str, nx: int | None = None) -> str:
-    """``avx512``, ``avx`` or ``none`` for this CPU and ``nx`` cells along x; explicit choices are honoured as given.
+    """``avx512``, ``avx`` or ``none`` for this CPU; explicit choices are honoured as given.
 
-    The vectorised x loop runs its last ``nx % lanes`` cells scalar, and a scalar Smagorinsky
-    cell costs many vector ones: at 40 cells (the tunnel grids) AVX-512's 16 lanes left 8 cells
-    scalar and the stream-collide kernel ran about twice as long as AVX2's 8 lanes, which
-    divide 40 (``bench/lbm.py``). So ``auto`` takes AVX-512 where 16 divides ``nx`` (or ``nx``
-    is unknown), else AVX2 where 8 divides it, else AVX-512 again.
+    ``auto`` takes AVX2 wherever the CPU has it. The stream-collide kernel is memory-bound at
+    AVX2 width: at 64 x 64 x 32 on this machine's AMD EPYC it ran 114 MLUPS with AVX2 against 78
+    with AVX-512 (which this core executes in two 256-bit halves), the AVX2 figure being 87 % of
+    what a numpy copy moves here (20.5 GB/s read + write at 156 bytes per update), so wider
+    vectors cannot win much even where they are native; and AVX2's 8 lanes leave at most as
+    many cells of the x loop scalar as AVX-512's 16 (at 40 cells, the tunnel grids, AVX-512 left
+    8 scalar and ran about twice as long). ``nx`` is accepted for callers that know it.
     """
     if choice != "auto":
         return choice
     flags = _cpu_flags()
-    avx2 = {"avx2", "fma"} <= flags
-    if "avx512f" in flags:
-        return "avx" if nx is not None and nx % 16 and not nx % 8 and avx2 else "avx512"
-    if avx2:
+    if {"avx2", "fma"} <= flags:
         return "avx"
+    if "avx512f" in flags:
+        return "avx512"
     return "none"
 
 

@@ -60,6 +60,20 @@ EN1991_Z_T, EN1991_L_T = 200.0, 300.0
 #: Largest |correlation| of u' and w' kept when the log law's shear stress is not realisable near the floor.
 MAX_UW_CORRELATION: float = 0.9
 
+#: Named targets (configs say ``turbulence: en1991`` or ``{preset: tunnel, intensity: 0.08}``).
+#: ``en1991``: the atmosphere over the scenario's z0 (EN 1991-1-4) with sigma_v / sigma_u = 0.75 and
+#: sigma_w / sigma_u = 0.5 and in-plane lengths 0.3 and 0.2 of L_u^x, the near-neutral surface-layer
+#: ratios of ESDU 85020 and Counihan (1975), and the log law's shear stress.
+#: ``tunnel``: a fan-array wind tunnel run steady, nearly isotropic background turbulence without
+#: shear stress: 5 % intensity (the middle of the few per cent such tunnels report) and L_u^x = 1 m,
+#: in-plane 0.5 m = 4 cells at 0.125 m, the smallest eddies that cross the 5 m test section
+#: without decaying by more than ~10 % on that grid (0.5 m eddies lost 22 % by 3/4 of it).
+PRESETS: dict[str, dict[str, Any]] = {
+    "en1991": {"profile": "en1991", "sigma_ratios": (0.75, 0.5), "plane_ratios": (0.3, 0.2), "shear_stress": True},
+    "tunnel": {"profile": "uniform", "intensity": 0.05, "length_scale": 1.0, "sigma_ratios": (1.0, 1.0),
+               "plane_ratios": (0.5, 0.5), "shear_stress": False},
+}
+
 
 def en1991_z_min(z0: float) -> float:
     """EN 1991-1-4's minimum height z_min [m] for roughness ``z0`` [m], interpolated in ln z0 between categories."""
@@ -145,13 +159,23 @@ class InflowTurbulence:
         return a, b
 
     @classmethod
-    def from_config(cls, value: InflowTurbulence | Mapping[str, Any] | None) -> InflowTurbulence | None:
-        """A spec from a config mapping (``None`` or ``{generator: none}`` is the laminar inlet)."""
+    def from_config(cls, value: InflowTurbulence | Mapping[str, Any] | str | None) -> InflowTurbulence | None:
+        """A spec from a config value: a preset name (:data:`PRESETS`), a mapping (optionally with
+        ``preset:`` and changes to it), or ``None`` / ``"laminar"`` / ``{generator: none}`` for the laminar inlet."""
         if value is None or isinstance(value, InflowTurbulence):
             return value
+        if isinstance(value, str):
+            value = {"preset": value}
         if not isinstance(value, Mapping):
-            raise CfdError(f"inflow turbulence must be a mapping or null, got {value!r}")
+            raise CfdError(f"inflow turbulence must be a preset name, a mapping or null, got {value!r}")
         options = dict(value)
+        preset = options.pop("preset", None)
+        if preset in ("laminar", "none"):
+            return None
+        if preset is not None:
+            if preset not in PRESETS:
+                raise CfdError(f"unknown inflow turbulence preset {preset!r}; choose one of {sorted(PRESETS)} or laminar")
+            options = {**PRESETS[preset], **options}
         if options.get("generator") in (None, "none", "laminar") and "generator" in options:
             return None
         known = {f.name for f in fields(cls)}
@@ -301,7 +325,7 @@ class DigitalFilterInflow:
     def _filtered_noise(self) -> np.ndarray:
         """``(3, ny, nz)`` unit-variance noise filtered in the plane."""
         ny_in, nz_in = self._fy.shape[2], self._fz.shape[1]
-        r = self._rng.standard_normal((3, ny_in, nz_in))
+        r = self._rng.standard_normal((3, ny_in, nz_in), dtype=np.float32)
         along_z = r @ self._fz.T                                  # (3, ny_in, nz)
         # Row k of the lateral filter belongs to height k: a batched product over heights.
         along_y = self._fy @ along_z.transpose(2, 1, 0)           # (nz, ny, 3)
@@ -346,17 +370,27 @@ class TurbulentInlet:
         self.generator = DigitalFilterInflow(spec, heights, mean, inflow.friction_velocity, inflow.z0, ny, dx,
                                              self.every * units.dt, periodic, seed=np.random.SeedSequence([seed, 1]))
         self._to_lattice = 1.0 / units.velocity_factor
-        self._prev = self.generator.current() * self._to_lattice
-        self._next = self.generator.advance() * self._to_lattice
+        self.previous = self.generator.current() * self._to_lattice
+        self.next = self.generator.advance() * self._to_lattice
         self._phase = 0
+        self._fresh = True
+
+    def advance_step(self) -> tuple[float, bool]:
+        """Move one step on: the coming step's weight of :attr:`next` against :attr:`previous` (planes
+        ``(3, ny, nz)`` [lattice units]), and whether the pair of planes is new since the last call."""
+        fresh = self._fresh
+        if self._phase == self.every:
+            self.previous, self.next, self._phase = self.next, self.generator.advance() * self._to_lattice, 0
+            fresh = True
+        frac = self._phase / self.every
+        self._phase += 1
+        self._fresh = False
+        return frac, fresh
 
     def plane(self) -> np.ndarray:
         """Fluctuations ``(3, ny, nz)`` [lattice units] for the coming step; advances one step."""
-        if self._phase == self.every:
-            self._prev, self._next, self._phase = self._next, self.generator.advance() * self._to_lattice, 0
-        frac = self._phase / self.every
-        self._phase += 1
-        return self._prev + frac * (self._next - self._prev)
+        frac, _ = self.advance_step()
+        return self.previous + frac * (self.next - self.previous)
 
     def summary(self) -> dict[str, Any]:
         return {**self.generator.spec.summary(), "update_every_steps": self.every,

@@ -26,13 +26,18 @@ log = logging.getLogger(__name__)
 
 
 def make_schedule(spec: Mapping[str, Any], scene: Scene, inflow: Inflow) -> Schedule:
-    """A named preset, or ``flow_throughs = [total, average_start, average_every]`` for this scene and wind."""
+    """A named preset, or ``flow_throughs = [total, average_start, average_every]`` for this scene and wind;
+    with ``converge`` set, ``flow_throughs`` is ``[cap, shortest start-up, sample interval]``."""
     throughs = spec.get("flow_throughs")
+    converge = spec.get("converge")
     if throughs is None:
+        if converge is not None:
+            raise CfdError("schedule.converge needs schedule.flow_throughs=[cap, shortest start-up, sample interval] "
+                           "in flow-through times")
         return Schedule.preset(spec.get("preset", "cpu"))
     units = inflow.lattice_units(scene.dx, scene.extent[2])
     per = flow_through_steps(scene.extent[0], inflow.speed, units)
-    return Schedule.from_flow_throughs(*throughs, steps_per_flow_through=per)
+    return Schedule.from_flow_throughs(*throughs, steps_per_flow_through=per, converge=converge)
 
 
 def engine_version(name: str) -> str:
@@ -70,14 +75,22 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     if not result.stable:
         raise CfdError(f"the run went unstable ({result.diagnostics.reason}); nothing was written but "
                        f"{out / 'diagnostics.json'}")
+    averaging = result.averaging
+    if averaging is not None and averaging.converged is False:
+        if schedule.converge.on_unconverged == "reject":
+            raise CfdError(f"{averaging.reason}; nothing was written but {out / 'diagnostics.json'} "
+                           f"(schedule.converge.on_unconverged=reject)")
+        log.warning("kept unconverged (flagged in flow.h5): %s", averaging.reason)
     sample = sample_from_result(scene.name, scene.name, result, int(cfg.seed), engine_version(solver.name))
     write_shard(out / "flow.h5", [sample], flow_dtype=cfg.flow_dtype)
     from windplan.cfd.figures import plot_flow_slices
 
     plot_flow_slices(result.fields, scene, out / "flow.png",
                      title=f"{scene.name}: {inflow.speed:g} m/s from {inflow.wind_from_deg:g}°, {solver.name}")
-    log.info("%s: %d steps at %.1f MLUPS, density drift %.4f; wrote %s", diag["verdict"], diag["steps"],
-             diag["mlups"], diag["density_drift"], out / "flow.h5")
+    errors = ", ".join(f"{c} {e:.1%}" for c, e in averaging.relative_error.items())
+    log.info("%s: %d steps at %.1f MLUPS, density drift %.4f; start-up %.1f and averages over %.1f flow-throughs, "
+             "sampling errors %s; wrote %s", diag["verdict"], diag["steps"], diag["mlups"], diag["density_drift"],
+             averaging.startup_flow_throughs, averaging.averaging_flow_throughs, errors, out / "flow.h5")
     return diag
 
 
