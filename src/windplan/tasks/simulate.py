@@ -103,12 +103,15 @@ class CampaignGeometries:
     inflows: dict[str, dict] = field(default_factory=dict)
     per_geometry: dict[str, int] = field(default_factory=dict)
     fixed: dict[str, float] = field(default_factory=dict)
+    schedules: dict[str, dict] = field(default_factory=dict)  # a section's own schedule keys, over the run's
 
-    def add(self, gid: str, builder: Callable[[], Scene], inflow: Mapping[str, Any], count: int,
+    def add(self, gid: str, builder: Callable[[], Scene], section: Mapping[str, Any], count: int,
             fixed_direction: float | None = None) -> None:
         if gid in self.builders:
             raise CfdError(f"the campaign names geometry {gid!r} twice")
-        self.builders[gid], self.inflows[gid], self.per_geometry[gid] = builder, dict(inflow), int(count)
+        self.builders[gid], self.per_geometry[gid] = builder, int(count)
+        self.inflows[gid] = dict(section.get("inflow") or {})
+        self.schedules[gid] = dict(section.get("schedule") or {})
         if fixed_direction is not None:
             self.fixed[gid] = float(fixed_direction)
 
@@ -128,7 +131,8 @@ def _step_progress(total: int, enabled: bool) -> Iterator[Callable[[int, int], N
 def campaign_geometries(campaign: Mapping[str, Any]) -> CampaignGeometries:
     """The geometries a campaign config names (sections ``windtunnel``, ``osm``, ``procedural``).
 
-    ``per_geometry`` of the campaign is the default sample count; a section may set its own.
+    ``per_geometry`` of the campaign is the default sample count; a section may set its own, and its
+    own ``inflow`` and ``schedule`` (keys over the run's ``schedule``, e.g. a converge target per scale).
     """
     geos = CampaignGeometries()
     default_count = campaign.get("per_geometry", 1)
@@ -139,7 +143,7 @@ def campaign_geometries(campaign: Mapping[str, Any]) -> CampaignGeometries:
         for name in tunnel["scenes"]:
             for seed in range(tunnel["variants"]):
                 geos.add(f"{name}-v{seed}", lambda n=name, s=seed: variant(n, s, tunnel["dx"], tuple(tunnel["extent"])),
-                         tunnel.get("inflow", {}), tunnel.get("per_geometry", default_count),
+                         tunnel, tunnel.get("per_geometry", default_count),
                          fixed_direction=270.0)  # the fans blow along +x
     osm = campaign.get("osm")
     if osm:
@@ -155,7 +159,7 @@ def campaign_geometries(campaign: Mapping[str, Any]) -> CampaignGeometries:
                 gid = f"{Path(file).name.split('.')[0]}@{x:.0f},{y:.0f}"
                 geos.add(gid, lambda b=buildings, r=report, c=(x, y), g=gid:
                          cut_tile(b, r.crs, c, osm["footprint"], osm["dx"], osm["shape"], name=g, report=r, clip=True),
-                         osm.get("inflow", {}), osm.get("per_geometry", default_count))
+                         osm, osm.get("per_geometry", default_count))
     for group in campaign.get("procedural") or []:
         from windplan.geometry.procedural import parse_geometry_id, procedural_geometry_ids, procedural_scene
 
@@ -163,7 +167,7 @@ def campaign_geometries(campaign: Mapping[str, Any]) -> CampaignGeometries:
         for gid in procedural_geometry_ids(group["families"], range(first, first + group["seeds"]), group["scale"]):
             family, seed, scale = parse_geometry_id(gid)
             geos.add(gid, lambda f=family, k=seed, s=scale: procedural_scene(f, k, s),
-                     group.get("inflow", {}), group.get("per_geometry", default_count),
+                     group, group.get("per_geometry", default_count),
                      fixed_direction=group.get("fixed_direction"))
     if not geos.builders:
         raise CfdError("the campaign names no geometries (give windtunnel, osm and/or procedural)")
@@ -181,11 +185,12 @@ def _campaign(cfg: DictConfig, solver: Solver) -> dict[str, Any]:
     version = engine_version(solver.name)
     total = {"accepted": 0, "rejected": 0, "already_done": 0, "already_rejected": 0, "planned": 0, "shards": []}
     # Inflow options and schedules depend on the geometry: run one geometry kind at a time.
-    for kind_ids in _group_by_inflow(builders, inflows):
+    for kind_ids in _group_by_inflow(builders, inflows, geos.schedules):
         group = [s for s in samples if s.geometry_id in kind_ids]
         first = builders[group[0].geometry_id]()
         inflow = inflows[group[0].geometry_id]
-        schedule = make_schedule(schedule_spec, first, Inflow(speed=campaign["speed_range"][1], **inflow))
+        spec = {**schedule_spec, **geos.schedules[group[0].geometry_id]}
+        schedule = make_schedule(spec, first, Inflow(speed=campaign["speed_range"][1], **inflow))
         summary = run_campaign(group, lambda gid: builders[gid](), solver, schedule, out_dir, inflow_options=inflow,
                                shard_size=campaign["shard_size"], flow_dtype=cfg.flow_dtype,
                                part=campaign["part"], parts=campaign["parts"], progress=cfg.progress,
@@ -200,8 +205,11 @@ def _campaign(cfg: DictConfig, solver: Solver) -> dict[str, Any]:
     return total
 
 
-def _group_by_inflow(builders: Mapping[str, Any], inflows: Mapping[str, dict]) -> list[set[str]]:
+def _group_by_inflow(builders: Mapping[str, Any], inflows: Mapping[str, dict],
+                     schedules: Mapping[str, dict]) -> list[set[str]]:
+    """Geometry ids grouped by (inflow options, section schedule), in the campaign's order."""
     groups: dict[str, set[str]] = {}
     for gid in builders:
-        groups.setdefault(json.dumps(inflows[gid], sort_keys=True), set()).add(gid)
+        key = json.dumps([inflows[gid], schedules[gid]], sort_keys=True)
+        groups.setdefault(key, set()).add(gid)
     return list(groups.values())
