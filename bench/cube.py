@@ -1,6 +1,8 @@
 """Surface-mounted cube: mean reattachment length behind it, against Martinuzzi & Tropea (1993).
 
     python bench/cube.py                                # H = 8 cells, 3,000 H steps, C = 0.1 (~35 s, 1 thread)
+    python bench/cube.py --cells 16 --steps 44000 --intensity 0.05   # a turbulent inflow (the default) at H = 16
+    python bench/cube.py --intensity 0 --floor no_slip  # the steady log-law inflow over bounce-back of before
     python bench/cube.py --cells 12                     # ~3 min
     python bench/cube.py --cells 16 --steps 44000       # ~10 min
     python bench/cube.py --engine xlb --cells 6 --steps 12000   # the XLB engine (about 20x slower)
@@ -9,8 +11,10 @@ Martinuzzi & Tropea measured a cube of height H in a channel of height 2H at Re_
 developed turbulent channel inflow) and found the mean recirculation behind it to reattach on
 the floor at x_r / H = 1.612 from the cube's rear face. Here: the lbmpy engine (or
 ``--engine xlb``), a cube of ``--cells`` cells, 2H of height under a free-slip top (their channel
-had a wall), periodic sides ``--width`` H apart, a steady log-law inflow (no inflow turbulence),
-Re_H = 4e4 in air (tau - 0.5 ~ 1e-5: the Smagorinsky model carries all the dissipation).
+had a wall), periodic sides ``--width`` H apart, a log-law inflow with synthetic turbulence of
+intensity ``--intensity`` (5 % by default, the centre of a turbulent channel; 0 for the steady inflow)
+and length ``--length`` H (the channel's half height), over the ``--floor`` wall model (log law by
+default), Re_H = 4e4 in air (tau - 0.5 ~ 1e-5: the Smagorinsky model carries all the dissipation).
 
 Measuring x_r
     The mean streamwise velocity u on the centre line in the first cell above the floor
@@ -90,6 +94,9 @@ def main() -> None:
     parser.add_argument("--upstream", type=float, default=3.0, help="inlet to front face [H]")
     parser.add_argument("--downstream", type=float, default=8.0, help="rear face to sponge [H]")
     parser.add_argument("--search", type=float, default=4.0, help="x_r is searched within this distance [H]")
+    parser.add_argument("--intensity", type=float, default=0.05, help="inflow turbulence intensity (0: steady)")
+    parser.add_argument("--length", type=float, default=1.0, help="inflow integral length [H]")
+    parser.add_argument("--floor", choices=("log_law", "no_slip"), default="log_law", help="floor treatment (lbmpy)")
     parser.add_argument("--engine", choices=("lbmpy", "xlb"), default="lbmpy",
                         help="CFD engine (xlb: JAX backend, D3Q19 Smagorinsky-BGK; --threads is ignored)")
     args = parser.parse_args()
@@ -98,12 +105,19 @@ def main() -> None:
 
     h = args.cells
     steps = args.steps or 3000 * h
+    if not 0.0 <= args.intensity <= 1.0 or args.length <= 0:
+        raise SystemExit("error: --intensity must lie in [0, 1] and --length be > 0")
     options: dict[str, object] = {"smagorinsky": args.smagorinsky}
     if args.engine == "lbmpy":
         options["threads"] = args.threads
+        options["floor"] = args.floor
     solver = make_solver(args.engine, **options)
     scene, g = cube_scene(h, args.width, args.upstream, args.downstream, solver.buffer_cells_for)
-    inflow = Inflow(12.0, z0=1e-4, z_ref=0.05)
+    turbulence = None
+    if args.intensity > 0:
+        turbulence = {"profile": "uniform", "intensity": args.intensity, "length_scale": args.length * scene.dx * h,
+                      "sigma_ratios": [0.75, 0.5], "plane_ratios": [0.5, 0.5], "shear_stress": False}
+    inflow = Inflow(12.0, z0=1e-4, z_ref=0.05, turbulence=turbulence)
 
     t0 = time.perf_counter()
     sim = solver.prepare(scene, inflow)
@@ -111,6 +125,7 @@ def main() -> None:
     start = max(1, int(args.average_from * steps))
     edges = np.linspace(start, steps, args.blocks + 1).round().astype(int)[1:]
     print(f"{args.engine}: cube H = {h} cells, grid {g['nx']}x{g['ny']}x{g['nz']}, C = {args.smagorinsky}, "
+          f"inflow intensity {args.intensity:g} (L = {args.length:g} H), floor {args.floor}, "
           f"tau - 0.5 = {sim.units.tau - 0.5:.2e}, U_H = {u_h:.4f} cells/step; {steps} steps = {steps * u_h / h:.0f} H/U, "
           f"averaging every {args.every} from step {start} ({(steps - start) * u_h / h:.0f} H/U)", flush=True)
     snapshots: list[tuple[int, np.ndarray]] = []

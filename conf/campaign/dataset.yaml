@@ -8,8 +8,11 @@
 #   city scale (64 x 64 x 32 at 4 m, random wind directions): 640 samples
 #     - OpenStreetMap: the 60 densest non-overlapping 120 m tiles of each extract x 3 directions
 #     - procedural families at city scale:                     7 families x 40 seeds
-#   python simulate.py campaign=dataset 'schedule.flow_throughs=[4,2,0.02]'           # resumable: rerun to continue
-#   python simulate.py -m campaign=dataset 'schedule.flow_throughs=[4,2,0.02]' campaign.parts=2 'campaign.part=0,1' \
+# Its engine settings are not today's defaults: regenerate it with the bounce-back floor (its sections have
+# no inflow turbulence, so their inlets are laminar as then):
+#   python simulate.py campaign=dataset 'schedule.flow_throughs=[4,2,0.02]' cfd.engine.options.floor=no_slip   # resumable
+#   python simulate.py -m campaign=dataset 'schedule.flow_throughs=[4,2,0.02]' cfd.engine.options.floor=no_slip \
+#       campaign.parts=2 'campaign.part=0,1' \
 #       hydra/launcher=submitit_local                                                  # both cores
 name: dataset-v2
 out_dir: ${paths.dataset_dir}/${campaign.name}   # a rerun resumes
