@@ -35,9 +35,10 @@ def inflow_baseline(occupancy: np.ndarray, dx: float, speed: float, wind_from_de
                     z_ref: float) -> np.ndarray:
     """``(4, nx, ny, nz)``: the log-law inflow everywhere, world frame, 0 in solid cells."""
     from windplan.cfd.inflow import Inflow
+    from windplan.conventions import cell_centres
 
     inflow = Inflow(speed, wind_from_deg, z0=z0, z_ref=z_ref)
-    z = (np.arange(occupancy.shape[2]) + 0.5) * dx
+    z = cell_centres(occupancy.shape[2], dx)
     u, k = inflow.velocity(z), inflow.tke(z)
     # Where the wind blows *to*: from 270 deg (west) along +x.
     to = math.radians(wind_from_deg + 180.0)

@@ -12,7 +12,8 @@ Stacked fields
 
 Units (SI throughout)
     lengths and coordinates [m], velocities [m/s], turbulent kinetic energy [m^2/s^2],
-    time [s], angles in degrees at the user-facing boundary and radians inside.
+    time [s], angles in degrees at the user-facing boundary and radians inside; gravity
+    :data:`GRAVITY` points along ``-z``.
 
 Frames
     *World frame*: for map data, x = east and y = north in a projected metric CRS (UTM);
@@ -51,6 +52,20 @@ UNITS: dict[str, str] = {
     "k": "m^2/s^2",
     "t": "s",
 }
+
+
+#: Standard gravity [m/s^2], the one value every stage uses (vehicle hover, simulator, thrust).
+GRAVITY: float = 9.81
+
+
+def cell_centres(n: int, dx: float, origin: float = 0.0) -> np.ndarray:
+    """Centres ``origin + (i + 0.5) dx`` [m] of the ``n`` cells along one axis: float64 ``(n,)``."""
+    return float(origin) + (np.arange(int(n)) + 0.5) * float(dx)
+
+
+def cell_centre(index: np.ndarray | Sequence[float], origin: np.ndarray | Sequence[float], dx: float) -> np.ndarray:
+    """Centres [m] of the cells ``index`` ``(..., 3)`` (integer or fractional indices): ``origin + (index + 0.5) dx``."""
+    return np.asarray(origin, dtype=float) + (np.asarray(index, dtype=float) + 0.5) * float(dx)
 
 
 def cell_index(points: np.ndarray | Sequence[float], origin: np.ndarray | Sequence[float], dx: float,

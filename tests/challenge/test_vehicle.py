@@ -18,6 +18,7 @@ from windplan.challenge.vehicle import (
     load_calibration,
     vehicle_challenge,
 )
+from windplan.conventions import GRAVITY
 from windplan.planning import path_cost
 
 CONF = Path(__file__).resolve().parents[2] / "conf"
@@ -51,7 +52,7 @@ def test_drag_and_lift_rates_are_rotorpy_s_wrench_at_hover():
     m = VehicleModel()
     vehicle = Multirotor(quad_params, aero=True)
     omega = np.full(4, m.hover_rotor_speed)
-    thrust = m.mass_kg * 9.81
+    thrust = m.mass_kg * GRAVITY
     for airspeed, expected in (((-1.0, 0.0, 0.0), (m.drag_rate[0], 0.0, m.lift_rate)),
                                ((0.0, 0.0, -1.0), (0.0, 0.0, m.drag_rate[2])),
                                ((-3.0, -4.0, 0.0), (3 * m.drag_rate[0], 4 * m.drag_rate[1], 25 * m.lift_rate))):
@@ -140,14 +141,14 @@ def test_gusts_and_contact_add_cost_where_they_should():
 @pytest.mark.parametrize(
     ("change", "message"),
     [
-        ({"mass_kg": 0.0}, "mass_kg must be a finite number > 0"),
-        ({"mass_kg": -0.03}, "mass_kg must be a finite number > 0"),
-        ({"rotor_drag": 0.0}, "rotor_drag must be a finite number > 0"),
-        ({"inflow_drag": -1e-6}, "inflow_drag must be a finite number >= 0"),
-        ({"ki": (4.0, 0.0, 8.0)}, r"ki \(the position loop's bandwidth\) must be three finite gains > 0"),
-        ({"kp": -1.0}, r"kp \(the position loop's bandwidth\)"),
+        ({"mass_kg": 0.0}, "mass_kg must be > 0, got 0.0"),
+        ({"mass_kg": -0.03}, "mass_kg must be > 0, got -0.03"),
+        ({"rotor_drag": 0.0}, "rotor_drag must be > 0, got 0.0"),
+        ({"inflow_drag": -1e-6}, "inflow_drag must be >= 0, got -1e-06"),
+        ({"ki": (4.0, 0.0, 8.0)}, r"ki must be a finite number > 0 or three of them, got \(4.0, 0.0, 8.0\)"),
+        ({"kp": -1.0}, r"kp must be a finite number > 0 or three of them"),
         ({"ki": (40.0, 40.0, 8.0)}, "position loop is unstable on x"),
-        ({"num_rotors": 0}, "num_rotors must be a whole number >= 1"),
+        ({"num_rotors": 0}, "num_rotors must be >= 1, got 0"),
     ],
 )
 def test_a_bad_vehicle_is_a_clear_one_line_error(change, message):
@@ -157,16 +158,16 @@ def test_a_bad_vehicle_is_a_clear_one_line_error(change, message):
 
 
 def test_bad_coefficients_names_and_unknown_vehicle_keys():
-    with pytest.raises(ValueError, match="time_weight_m must be a finite number > 0"):
+    with pytest.raises(ValueError, match="time_weight_m must be > 0, got 0.0"):
         VehicleCoefficients(time_weight_m=0.0)
-    with pytest.raises(ValueError, match="wind_change must be a finite number >= 0"):
+    with pytest.raises(ValueError, match="wind_change must be >= 0, got -1.0"):
         VehicleCoefficients(wind_change=-1.0)
     with pytest.raises(ValueError, match=r"unknown challenge 'tke'; choose one of \['paper', 'vehicle'\]"):
         check_challenge_name("tke")
     with pytest.raises(ValueError, match=r"unknown vehicle parameters \['wingspan'\]"):
         VehicleModel.from_dict({"wingspan": 1.0})
     u, k, occ = _uniform_case()
-    with pytest.raises(ValueError, match="speed must be a finite number > 0"):
+    with pytest.raises(ValueError, match="speed must be > 0, got 0.0"):
         vehicle_challenge(u, k, occ, 0.125, VehicleModel(), VehicleCoefficients(), 0.0)
 
 

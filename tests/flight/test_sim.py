@@ -192,9 +192,9 @@ def test_the_backend_pickles_for_worker_processes(scenario1_flow):
 @pytest.mark.parametrize(
     ("options", "message"),
     [
-        ({"sim_rate_hz": -500.0}, "sim_rate_hz must be a finite number > 0"),
+        ({"sim_rate_hz": -500.0}, "sim_rate_hz must be > 0, got -500.0"),
         ({"sim_rate_hz": float("nan")}, "sim_rate_hz"),
-        ({"log_rate_hz": 0.0}, "log_rate_hz must be a finite number > 0"),
+        ({"log_rate_hz": 0.0}, "log_rate_hz must be > 0, got 0.0"),
         ({"log_rate_hz": 1000.0}, "must not exceed sim_rate_hz"),
         ({"vehicle_radius_m": 0.0}, "vehicle_radius_m"),
         ({"foot_m": -0.01}, "foot_m"),

@@ -121,13 +121,13 @@ def _far_but_in_the_extract(tile):
         ({"start_lonlat": [23.76, 61.50, 20.0]}, (r"start_lonlat \(23.760000, 61.500000\) lies outside the extract .*"
                                                   r"helsinki_centre.osm.pbf, which covers lon")),
         ({"goal_lonlat": "FAR"}, r"goal_lonlat .* outside this tile .* scenario.centre_lonlat="),
-        ({"start_lonlat": [24.9, 60.1]}, r"start_lonlat must be \[lon, lat, alt\]"),
+        ({"start_lonlat": [24.9, 60.1]}, r"start_lonlat must be three finite numbers \[lon, lat \[deg\], alt"),
         ({"start_lonlat": [24.9, 91.0, 20.0]}, r"start_lonlat: .*lat in \[-90, 90\]"),
         ({"start": [200.0, 0.0, 20.0]}, (r"start \(200.0, 0.0, 20.0\) m \(tile-local\) lies outside the tile: the tile "
                                         r"spans x in \[-128, 128\]")),
         ({"goal": [90.0, 0.0, 70.0]}, r"goal .* lies outside the tile"),
         ({"goal": [0.0, 110.0, 20.0]}, r"goal .* lies outside the corridor"),
-        ({"goal": [0.0, 0.0, "high"]}, r"goal must be three finite tile-local coordinates"),
+        ({"goal": [0.0, 0.0, "high"]}, r"goal must be three finite numbers \[tile-local x, y, z in m\]"),
         ({"start": [0.0, 0.0, 20.0], "start_lonlat": [24.9, 60.1, 20.0]}, "not both"),
         ({"start": "SOLID"}, r"start \(.*\) m \(tile-local\) lies inside a building"),
     ],

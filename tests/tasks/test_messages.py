@@ -60,7 +60,7 @@ def test_numbers_in_messages_are_plain(tmp_path):
 
 @pytest.mark.parametrize(("speed", "message"), [("-1", "speed must be >= 0 m/s, got speed=-1"),
                                                 ("fast", r"speed must be a number \[m/s\], got speed=fast"),
-                                                ("nan", r"speed must be a finite number \[m/s\], got speed=nan")])
+                                                ("nan", r"speed must be finite \[m/s\], got speed=nan")])
 def test_a_bad_speed_is_refused_before_anything_else(tmp_path, caplog, speed, message):
     with caplog.at_level(logging.WARNING):
         text = _refusal(PlanTaskError, _plan(tmp_path, f"speed={speed}"))

@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
+from windplan.conventions import cell_centre
 from windplan.geometry.scene import Scene
 from windplan.plotting import pyplot
 
@@ -30,9 +31,9 @@ def plot_flow_slices(fields: np.ndarray, scene: Scene, path: str | Path, height:
     for col, (data, label) in enumerate(((speed, "|u| [m/s]"), (k, "k [m²/s²]"))):
         for row, (cut, solid, extent, xlabel, ylabel, name) in enumerate((
             (data[:, :, kz], scene.occupancy[:, :, kz], (0, ex, 0, ey), "x [m]", "y [m]",
-             f"z = {(kz + 0.5) * scene.dx:.2f} m"),
+             f"z = {float(cell_centre(kz, 0.0, scene.dx)):.2f} m"),
             (data[:, jy, :], scene.occupancy[:, jy, :], (0, ex, 0, ez), "x [m]", "z [m]",
-             f"y = {(jy + 0.5) * scene.dx:.2f} m"),
+             f"y = {float(cell_centre(jy, 0.0, scene.dx)):.2f} m"),
         )):
             ax = axes[row, col]
             im = ax.imshow(np.ma.masked_where(solid, cut).T, origin="lower", extent=extent, cmap="magma",

@@ -9,14 +9,15 @@ import numpy as np
 
 from windplan.cfd.errors import CfdError
 from windplan.cfd.units import check_finite
+from windplan.checks import check_number
 
 
 def _count(name: str, value: object, minimum: int, why: str = "") -> int:
     """``value`` as an int if it is a whole number >= ``minimum`` (booleans refused), else CfdError."""
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)) or value != int(value) \
-            or int(value) < minimum:
-        raise CfdError(f"{name} must be an integer >= {minimum}{why}, got {value!r}")
-    return int(value)
+    try:
+        return check_number(value, name, minimum=minimum, integer=True, error=CfdError)
+    except CfdError:
+        raise CfdError(f"{name} must be an integer >= {minimum}{why}, got {value!r}") from None
 
 
 @dataclass

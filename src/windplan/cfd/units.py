@@ -24,6 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from windplan.cfd.errors import CfdError
+from windplan.checks import check_number
 
 #: Kinematic viscosity of air at about 15 degC [m^2/s].
 AIR_VISCOSITY: float = 1.5e-5
@@ -33,17 +34,9 @@ STILL_AIR_NOMINAL_SPEED: float = 1.0
 
 
 def check_finite(name: str, value: float, *, minimum: float | None = None, strict: bool = False) -> float:
-    """Return ``value`` as a float if it is finite (and >= or > ``minimum``), else raise :class:`CfdError`."""
-    try:
-        number = float(value)
-    except (TypeError, ValueError):
-        raise CfdError(f"{name} must be a number, got {value!r}") from None
-    if not math.isfinite(number):
-        raise CfdError(f"{name} must be finite, got {value!r}")
-    if minimum is not None and (number <= minimum if strict else number < minimum):
-        relation = ">" if strict else ">="
-        raise CfdError(f"{name} must be {relation} {minimum}, got {value!r}")
-    return number
+    """Return ``value`` as a float if it is finite (and >= or > ``minimum``), else raise :class:`CfdError`
+    (:func:`windplan.checks.check_number`)."""
+    return check_number(value, name, minimum=minimum, strict=strict, error=CfdError)
 
 
 def check_lattice_speed(name: str, value: float) -> float:

@@ -84,6 +84,7 @@ from windplan.cfd.solver import (
     solve_with,
 )
 from windplan.cfd.units import LatticeUnits
+from windplan.conventions import cell_centres
 from windplan.geometry.scene import Scene
 
 COLLISIONS: tuple[str, ...] = ("smagorinsky", "kbc", "bgk")
@@ -285,7 +286,7 @@ class XlbSimulation:
         self.interior = self.fluid.copy()
         self.interior[0] = False
         self.interior[-1] = False
-        z = (np.arange(nz) + 0.5) * model_scene.dx  # node heights [m] above the ground plane
+        z = cell_centres(nz, model_scene.dx)  # node heights [m] above the ground plane
         self.profile = np.asarray(units.velocity_to_lattice(inflow.velocity(z)), dtype=np.float64)
         self.runner = r = _runner(solver, self.shape, self.profile)
         ids = r.ids

@@ -22,6 +22,7 @@ import numpy as np
 from scipy import ndimage
 
 from windplan.challenge.weights import ChallengeWeights
+from windplan.checks import check_number
 
 
 def _check_finite(name: str, field: np.ndarray) -> None:
@@ -43,8 +44,7 @@ def _check_inputs(velocity: np.ndarray, k: np.ndarray, occupancy: np.ndarray, dx
         raise ValueError(f"occupancy must have shape {u.shape[1:]} like the velocity, got {occ.shape}")
     if occ.dtype != bool:
         raise ValueError(f"occupancy must be boolean, got dtype {occ.dtype}")
-    if not (isinstance(dx, (int, float, np.floating)) and np.isfinite(dx) and dx > 0):
-        raise ValueError(f"dx must be a positive number of metres, got {dx!r}")
+    check_number(dx, "dx", minimum=0, strict=True, unit="m")
     if min(u.shape[1:]) < 2:
         raise ValueError(f"the grid needs at least 2 cells per axis for finite differences, got {u.shape[1:]}")
     _check_finite("velocity", u)

@@ -75,10 +75,11 @@ import numpy as np
 from scipy import ndimage
 
 from windplan.challenge.turbulence import ESCUDIER_CAP, eddy_time_scale, mixing_length
+from windplan.checks import check_number, check_vector
+from windplan.conventions import GRAVITY, cell_centres
 from windplan.files import atomic_path
 from windplan.geometry.sdf import signed_distance
 
-GRAVITY = 9.81  # [m/s^2]
 CALIBRATION_FORMAT = "windplan.vehicle-calibration"
 CALIBRATION_VERSION = 1
 #: The challenges ``plan.py`` knows (``challenge=<name>``).
@@ -93,18 +94,7 @@ def check_challenge_name(name: Any) -> str:
 
 
 def _positive(owner: str, name: str, value: Any, *, strict: bool = True) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)) \
-            or not math.isfinite(float(value)) or (float(value) <= 0 if strict else float(value) < 0):
-        raise ValueError(f"{owner} {name} must be a finite number {'> 0' if strict else '>= 0'}, got {value!r}")
-    return float(value)
-
-
-def _gains(name: str, value: Any) -> tuple[float, float, float]:
-    v = np.broadcast_to(np.asarray(value, dtype=float), (3,)) if np.ndim(value) == 0 else np.asarray(value, float)
-    if v.shape != (3,) or not np.all(np.isfinite(v)) or np.any(v <= 0):
-        raise ValueError(f"vehicle {name} (the position loop's bandwidth) must be three finite gains > 0 (x, y, z), "
-                         f"got {value!r}")
-    return (float(v[0]), float(v[1]), float(v[2]))
+    return check_number(value, f"{owner} {name}", minimum=0, strict=strict)
 
 
 @dataclass(frozen=True)
@@ -159,10 +149,11 @@ class VehicleModel:
             object.__setattr__(self, name, _positive(owner, name, getattr(self, name)))
         for name in ("inflow_drag", "translational_lift", "foot_m"):
             object.__setattr__(self, name, _positive(owner, name, getattr(self, name), strict=False))
-        if isinstance(self.num_rotors, bool) or not isinstance(self.num_rotors, (int, np.integer)) or self.num_rotors < 1:
-            raise ValueError(f"{owner} num_rotors must be a whole number >= 1, got {self.num_rotors!r}")
-        for name in ("kp", "kd", "ki"):
-            object.__setattr__(self, name, _gains(name, getattr(self, name)))
+        object.__setattr__(self, "num_rotors", check_number(self.num_rotors, f"{owner} num_rotors", minimum=1,
+                                                            integer=True))
+        for name in ("kp", "kd", "ki"):  # the position loop's bandwidth, per axis (x, y, z)
+            object.__setattr__(self, name, check_vector(getattr(self, name), f"{owner} {name}", minimum=0, strict=True,
+                                                        broadcast=True))
         damping = np.asarray(self.kd) + self.drag_rate
         unstable = np.asarray(self.ki) >= np.asarray(self.kp) * damping
         if unstable.any():
@@ -420,7 +411,7 @@ def vehicle_challenge(
     variation = c.wind_change * vehicle.error_per_change()[:, None, None, None] * smooth
 
     sdf = signed_distance(occ, dx).astype(np.float64)
-    height = np.broadcast_to(((np.arange(occ.shape[2]) + 0.5) * dx)[None, None, :], occ.shape)
+    height = np.broadcast_to(cell_centres(occ.shape[2], dx)[None, None, :], occ.shape)
     tau = eddy_time_scale(mixing_length(height, sdf, dx, ESCUDIER_CAP * occ.shape[2] * dx),
                           np.linalg.norm(u, axis=0), kk)
     sigma_u = np.sqrt(2.0 * np.maximum(kk, 0.0) / 3.0)

@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
-import math
 from dataclasses import asdict, dataclass, replace
 from typing import Any
+
+from windplan.checks import check_number
 
 
 @dataclass(frozen=True)
@@ -46,12 +47,7 @@ class ChallengeWeights:
 
     def __post_init__(self) -> None:
         for name in ("w0", "w1", "w2", "w3", "w4", "sigma_m"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-                raise ValueError(f"challenge weight {name} must be a finite number, got {value!r}")
-            if value < 0:
-                raise ValueError(f"challenge weight {name} must be >= 0, got {value!r}")
-            object.__setattr__(self, name, float(value))
+            object.__setattr__(self, name, check_number(getattr(self, name), f"challenge weight {name}", minimum=0))
         if self.w0 <= 0:
             raise ValueError(f"challenge weight w0 must be > 0 (it bounds every cell's cost from below), got {self.w0!r}")
         if self.sigma_m <= 0:

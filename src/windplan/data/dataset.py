@@ -22,6 +22,7 @@ import torch
 from torch.utils.data import Dataset
 
 from windplan.cfd.shards import ARRAYS, SAMPLE_ATTRS, Sample, ShardError, check_header, list_shards, read_group
+from windplan.checks import check_number
 from windplan.data.errors import DataError
 from windplan.data.frames import model_frame_sample
 from windplan.data.transforms import fit_grid, mirror_y
@@ -76,9 +77,7 @@ def _ref_of(group: Any, path: Path) -> SampleRef:
     grid = shapes["occupancy"]
     if len(grid) != 3 or any(s != grid for s in shapes.values()):
         raise ShardError(f"{where}: arrays have different shapes {shapes}")
-    speed = float(attrs["speed"])
-    if not np.isfinite(speed) or speed < 0:
-        raise ShardError(f"{where}: speed {speed} is not a finite number >= 0")
+    speed = check_number(attrs["speed"], f"{where}: speed", minimum=0, unit="m/s", error=ShardError)
     try:
         family = family_of(json.loads(attrs["geometry_source"]))
     except (TypeError, ValueError, KeyError, AttributeError):

@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from windplan.cfd.shards import Sample, sample_attrs, write_shard
+from windplan.conventions import cell_centres
 from windplan.geometry.rotation import fields_to_world, to_model_frame
 from windplan.geometry.scene import Scene
 from windplan.geometry.sdf import signed_distance
@@ -49,7 +50,7 @@ def model_frame_flow(occupancy: np.ndarray, dx: float, speed: float) -> np.ndarr
     k [m^2/s^2] is a background 1 % turbulence intensity plus a wake and shear-layer peak.
     """
     nx, ny, nz = occupancy.shape
-    z = (np.arange(nz) + 0.5) * dx
+    z = cell_centres(nz, dx)
     profile = np.log((z + Z0) / Z0) / math.log((nz * dx + Z0) / Z0)
     u = np.broadcast_to(profile, (nx, ny, nz)).astype(np.float64).copy()
     height = np.where(occupancy.any(axis=2), nz - np.argmax(occupancy[:, :, ::-1], axis=2), 0) * dx

@@ -16,11 +16,10 @@ from typing import Protocol
 import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
+from windplan.conventions import GRAVITY
 from windplan.flight.geofence import Geofence
 from windplan.flight.log import FlightLog
 from windplan.planning import Plan
-
-GRAVITY = 9.81  # [m/s^2]
 
 
 class FlightBackend(Protocol):

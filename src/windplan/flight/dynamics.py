@@ -37,6 +37,7 @@ import numpy as np
 from numba import njit
 
 from windplan.challenge.turbulence import eddy_time_scale, mixing_length
+from windplan.conventions import GRAVITY
 from windplan.geometry.interpolate import _trilinear
 
 #: scipy's RK45 step-size rules (``scipy.integrate._ivp.rk``).
@@ -300,7 +301,7 @@ def pack_parameters(params: dict[str, Any]) -> np.ndarray:
     """rotorpy's ``quad_params`` as the flat array the kernels read (order fixed here)."""
     return np.array([params["k_eta"], params["k_m"], params.get("k_d", 0.0), params.get("k_z", 0.0),
                      params.get("k_h", 0.0), params.get("k_flap", 0.0), params.get("c_Dx", 0.0),
-                     params.get("c_Dy", 0.0), params.get("c_Dz", 0.0), params["mass"], 9.81, params["tau_m"],
+                     params.get("c_Dy", 0.0), params.get("c_Dz", 0.0), params["mass"], GRAVITY, params["tau_m"],
                      params["rotor_speed_min"], params["rotor_speed_max"]], dtype=np.float64)
 
 

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from windplan.conventions import cell_index
+from windplan.conventions import cell_centre, cell_index
 from windplan.errors import plural
 from windplan.flight.log import FlightLog
 from windplan.flight.score import cumulative
@@ -72,7 +72,7 @@ def plot_flights(challenge: np.ndarray, occupancy: np.ndarray, dx: float, origin
             for ev in log.events_of("contact"):
                 ax.plot(ev["position"][0], ev["position"][1], "x", color="w", ms=9, mew=2)
     ax.set(xlabel="x [m]", ylabel="y [m]", xlim=extent[:2], ylim=extent[2:],
-           title=f"{title}flown extent at z = {origin[2] + (k + 0.5) * dx:.2f} m (x: contact)")
+           title=f"{title}flown extent at z = {float(cell_centre(k, origin[2], dx)):.2f} m (x: contact)")
     ax.legend(loc="upper right", fontsize=8)
     top = out / "flights_top.png"
     fig.savefig(top, dpi=110)

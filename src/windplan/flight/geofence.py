@@ -14,6 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from windplan.checks import check_number
 from windplan.errors import plain
 from windplan.flight.errors import FlightError
 from windplan.geometry.scene import Box
@@ -29,8 +30,7 @@ class Geofence:
     @classmethod
     def for_plan(cls, plan: Plan, margin_m: float) -> Geofence:
         """Corridor (or grid) grown by ``margin_m`` [m], clipped to the planning grid."""
-        if not np.isfinite(margin_m) or margin_m < 0:
-            raise FlightError(f"geofence margin must be a finite number >= 0 m, got {margin_m!r}")
+        margin_m = check_number(margin_m, "geofence margin", minimum=0, unit="m", error=FlightError)
         grid_lo = np.asarray(plan.origin, float)
         grid_hi = grid_lo + np.asarray(plan.shape, float) * plan.dx
         if plan.corridor is None:

@@ -51,6 +51,8 @@ from typing import Any
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from windplan.checks import check_number, check_vector
+from windplan.conventions import GRAVITY
 from windplan.flight.backend import log_clock, resample, resample_attitude
 from windplan.flight.dynamics import rotation_matrix
 from windplan.flight.errors import FlightError
@@ -97,20 +99,11 @@ def _rotorpy() -> dict[str, Any]:
 
 def _number(name: str, value: Any, *, strict: bool = False) -> float:
     """``value`` as a float that is finite and >= 0 (> 0 when ``strict``), else FlightError."""
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        v = math.nan
-    if not (math.isfinite(v) and (v > 0 if strict else v >= 0)):
-        raise FlightError(f"{name} must be a finite number {'> 0' if strict else '>= 0'}, got {value!r}")
-    return v
+    return check_number(value, name, minimum=0, strict=strict, error=FlightError)
 
 
 def _vector3(name: str, value: Any) -> np.ndarray:
-    v = np.broadcast_to(np.asarray(value, dtype=float), (3,)) if np.ndim(value) == 0 else np.asarray(value, dtype=float)
-    if v.shape != (3,) or not np.all(np.isfinite(v)) or np.any(v < 0):
-        raise FlightError(f"{name} must be a finite number >= 0 or three of them (x, y, z), got {value!r}")
-    return v.astype(float).copy()
+    return np.array(check_vector(value, name, minimum=0, broadcast=True, error=FlightError))
 
 
 class IntegralSE3Control:
@@ -322,7 +315,7 @@ class SimBackend:
     # --- one flight ---------------------------------------------------------------------------
     def _vehicle(self, start: np.ndarray) -> tuple[Any, dict[str, np.ndarray], IntegralSE3Control]:
         params = copy.deepcopy(self._rp["quad_params"])
-        hover = math.sqrt(params["mass"] * 9.81 / (params["num_rotors"] * params["k_eta"]))
+        hover = math.sqrt(params["mass"] * GRAVITY / (params["num_rotors"] * params["k_eta"]))
         state = {"x": start.copy(), "v": np.zeros(3), "q": np.array([0.0, 0.0, 0.0, 1.0]), "w": np.zeros(3),
                  "wind": np.zeros(3), "rotor_speeds": np.full(params["num_rotors"], hover)}
         se3 = self._rp["SE3Control"](params)
@@ -350,7 +343,7 @@ class SimBackend:
         to well below a millimetre per second squared in 5 m/s.
         """
         n = len(state["rotor_speeds"])
-        weight = np.array([0.0, 0.0, vehicle.mass * 9.81])
+        weight = np.array([0.0, 0.0, vehicle.mass * GRAVITY])
         rot, omega, aero = np.eye(3), state["rotor_speeds"].copy(), np.zeros(3)
         for _ in range(10):
             force_b, _ = vehicle.compute_body_wrench(np.zeros(3), omega, rot.T @ -np.asarray(wind, float))

@@ -34,6 +34,7 @@ from typing import Any
 import numpy as np
 
 from windplan.challenge.turbulence import ESCUDIER_CAP, KAPPA, MIN_ADVECTION_SPEED, eddy_time_scale, mixing_length
+from windplan.checks import check_number, check_vector
 from windplan.flight.errors import FlightError
 from windplan.geometry.interpolate import trilinear
 from windplan.geometry.sdf import signed_distance
@@ -42,28 +43,14 @@ __all__ = ["ESCUDIER_CAP", "KAPPA", "MIN_ADVECTION_SPEED", "CfdWind", "check_fie
 
 
 def _check_grid(dx: float, origin: Any) -> tuple[float, np.ndarray]:
-    try:
-        dx = float(dx)
-    except (TypeError, ValueError):
-        raise FlightError(f"dx must be a positive number of metres, got {dx!r}") from None
-    if not (math.isfinite(dx) and dx > 0):
-        raise FlightError(f"dx must be a positive finite number of metres, got {dx!r}")
-    o = np.asarray(origin, dtype=float)
-    if o.shape != (3,) or not np.all(np.isfinite(o)):
-        raise FlightError(f"origin must be three finite coordinates [m], got {origin!r}")
-    return dx, o
+    dx = check_number(dx, "dx", minimum=0, strict=True, unit="m", error=FlightError)
+    return dx, np.array(check_vector(origin, "origin", unit="m", error=FlightError))
 
 
 def _optional_length(name: str, value: Any) -> float | None:
     if value is None:
         return None
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        v = math.nan
-    if not (math.isfinite(v) and v > 0):
-        raise FlightError(f"{name} must be a positive finite number of metres or None, got {value!r}")
-    return v
+    return check_number(value, name, minimum=0, strict=True, unit="m", error=FlightError)
 
 
 def check_fields(fields: Any) -> np.ndarray:

@@ -2,8 +2,7 @@
 
 from __future__ import annotations
 
-import math
-
+from windplan.checks import check_number
 from windplan.errors import WindplanError
 
 
@@ -17,10 +16,4 @@ class GeometryWarning(UserWarning):
 
 def check_positive(name: str, value: float) -> float:
     """Return ``value`` as a float if it is a finite number > 0, else raise :class:`GeometryError`."""
-    try:
-        number = float(value)
-    except (TypeError, ValueError):
-        raise GeometryError(f"{name} must be a positive number of metres, got {value!r}") from None
-    if not math.isfinite(number) or number <= 0.0:
-        raise GeometryError(f"{name} must be a positive finite number, got {value!r}")
-    return number
+    return check_number(value, name, minimum=0, strict=True, error=GeometryError)

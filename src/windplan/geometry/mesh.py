@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from windplan.conventions import cell_centres
 from windplan.geometry.errors import GeometryError, GeometryWarning, check_positive
 from windplan.geometry.scene import Box, Scene, grid_shape
 
@@ -87,7 +88,7 @@ def scene_from_mesh(
         pad = 0.0 if padding == 0.0 else check_positive("padding", padding)
         domain = Box((lo[0] - pad, lo[1] - pad, lo[2]), (hi[0] + pad, hi[1] + pad, hi[2] + pad))
     shape = grid_shape(tuple(h - l for l, h in zip(domain.lo, domain.hi)), dx)
-    centres = [domain.lo[a] + (np.arange(shape[a]) + 0.5) * dx for a in range(3)]
+    centres = [cell_centres(shape[a], dx, domain.lo[a]) for a in range(3)]
     occ = np.zeros(shape, dtype=bool)
     # Only cells inside the mesh's bounding box can be solid: test those alone.
     lo, hi = mesh.bounds

@@ -7,7 +7,6 @@ OSM data is (c) OpenStreetMap contributors, ODbL.
 
 from __future__ import annotations
 
-import math
 import os
 import urllib.error
 import urllib.parse
@@ -15,6 +14,7 @@ import urllib.request
 from pathlib import Path
 from typing import Any
 
+from windplan.checks import check_vector
 from windplan.files import atomic_path
 from windplan.geometry.errors import GeometryError, check_positive
 from windplan.geometry.osm import OFFLINE_HINT, Building, LoadReport, load_buildings
@@ -24,12 +24,8 @@ OVERPASS_URL = "https://overpass-api.de/api/interpreter"
 
 
 def _check_bbox(bbox: tuple[float, float, float, float]) -> tuple[float, float, float, float]:
-    try:
-        south, west, north, east = (float(v) for v in bbox)
-    except (TypeError, ValueError):
-        raise GeometryError(f"a bounding box is four numbers (south, west, north, east) [deg], got {bbox!r}") from None
-    if not all(math.isfinite(v) for v in (south, west, north, east)):
-        raise GeometryError(f"bounding box must be finite, got {bbox!r}")
+    south, west, north, east = check_vector(bbox, "a bounding box (south, west, north, east)", length=4, unit="deg",
+                                            error=GeometryError)
     if not (-90.0 <= south < north <= 90.0 and -180.0 <= west < east <= 180.0):
         raise GeometryError(
             f"bounding box must be (south, west, north, east) in degrees with south < north and west < east, got {bbox!r}"
@@ -68,11 +64,8 @@ def overpass_query(
         s, w, n, e = _check_bbox(bbox)
         area = f"({s:.7f},{w:.7f},{n:.7f},{e:.7f})"
     else:
-        try:
-            lat, lon = (float(v) for v in point)  # type: ignore[union-attr]
-        except (TypeError, ValueError):
-            raise GeometryError(f"point must be (lat, lon) in degrees, got {point!r}") from None
-        if not (math.isfinite(lat) and math.isfinite(lon) and -90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0):
+        lat, lon = check_vector(point, "point (lat, lon)", length=2, unit="deg", error=GeometryError)
+        if not (-90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0):
             raise GeometryError(f"point must be (lat, lon) in degrees, got {point!r}")
         if radius is None:
             raise GeometryError("a point query needs radius [m]")

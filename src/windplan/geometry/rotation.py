@@ -18,6 +18,7 @@ import math
 import numpy as np
 from scipy import ndimage
 
+from windplan.checks import check_number
 from windplan.geometry.errors import GeometryError
 from windplan.geometry.scene import Scene
 
@@ -27,9 +28,7 @@ def flow_angle_deg(wind_from_deg: float) -> float:
 
     Wind from 270 (west) flows along +x (0); from 180 (south) along +y (90).
     """
-    value = float(wind_from_deg)
-    if not math.isfinite(value):
-        raise GeometryError(f"wind direction must be a finite number of degrees, got {wind_from_deg!r}")
+    value = check_number(wind_from_deg, "wind direction", unit="deg", error=GeometryError)
     return (270.0 - value) % 360.0
 
 

@@ -5,14 +5,14 @@ Axis order, units and frames follow :mod:`windplan.conventions`.
 
 from __future__ import annotations
 
-import math
 import warnings
 from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
 
-from windplan.conventions import cell_index
+from windplan.checks import check_vector
+from windplan.conventions import cell_centre, cell_centres, cell_index
 from windplan.errors import plain
 from windplan.geometry.errors import GeometryError, GeometryWarning, check_positive
 
@@ -41,12 +41,8 @@ class Box:
     hi: tuple[float, float, float]
 
     def __post_init__(self) -> None:
-        lo = tuple(float(v) for v in self.lo)
-        hi = tuple(float(v) for v in self.hi)
-        if len(lo) != 3 or len(hi) != 3:
-            raise GeometryError(f"a box needs three lower and three upper bounds, got {self.lo}, {self.hi}")
-        if not all(math.isfinite(v) for v in lo + hi):
-            raise GeometryError(f"box bounds must be finite, got lo={lo}, hi={hi}")
+        lo = check_vector(self.lo, "a box's lower bounds", unit="m", error=GeometryError)
+        hi = check_vector(self.hi, "a box's upper bounds", unit="m", error=GeometryError)
         if any(h <= l for l, h in zip(lo, hi)):
             raise GeometryError(f"box upper bounds must exceed lower bounds, got lo={lo}, hi={hi}")
         object.__setattr__(self, "lo", lo)
@@ -116,10 +112,7 @@ class Scene:
         occ.setflags(write=False)
         object.__setattr__(self, "occupancy", occ)
         object.__setattr__(self, "dx", check_positive("dx", self.dx))
-        origin = tuple(float(v) for v in self.origin)
-        if len(origin) != 3 or not all(math.isfinite(v) for v in origin):
-            raise GeometryError(f"origin must be three finite coordinates [m], got {self.origin!r}")
-        object.__setattr__(self, "origin", origin)
+        object.__setattr__(self, "origin", check_vector(self.origin, "origin", unit="m", error=GeometryError))
         object.__setattr__(self, "rotation_deg", float(self.rotation_deg))
 
     # --- grid geometry -------------------------------------------------------------------
@@ -139,10 +132,10 @@ class Scene:
 
     def axis_centres(self, axis: int) -> np.ndarray:
         """Cell-centre coordinates [m] along ``axis`` (0 = x, 1 = y, 2 = z)."""
-        return self.origin[axis] + (np.arange(self.shape[axis]) + 0.5) * self.dx
+        return cell_centres(self.shape[axis], self.dx, self.origin[axis])
 
     def cell_centre(self, index: tuple[int, int, int]) -> np.ndarray:
-        return np.asarray(self.origin) + (np.asarray(index, dtype=float) + 0.5) * self.dx
+        return cell_centre(index, self.origin, self.dx)
 
     def index_of(self, point: tuple[float, float, float]) -> tuple[int, int, int]:
         """Index of the cell containing ``point`` [m]; raises if the point lies outside the domain."""

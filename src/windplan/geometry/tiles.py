@@ -29,6 +29,8 @@ from shapely import affinity
 from shapely.geometry import box
 from shapely.geometry.base import BaseGeometry
 
+from windplan.checks import check_vector
+from windplan.conventions import cell_centres
 from windplan.geometry.errors import GeometryError, GeometryWarning, check_positive
 from windplan.geometry.osm import HEIGHT_SOURCES, Building, LoadReport, load_buildings
 from windplan.geometry.rotation import flow_angle_deg
@@ -58,12 +60,7 @@ def xy_to_lonlat(x: float, y: float, crs: str) -> tuple[float, float]:
 
 
 def _check_centre(centre_xy: Sequence[float]) -> tuple[float, float]:
-    try:
-        cx, cy = (float(v) for v in centre_xy)
-    except (TypeError, ValueError):
-        raise GeometryError(f"centre_xy must be two coordinates (x, y) [m], got {centre_xy!r}") from None
-    if not (math.isfinite(cx) and math.isfinite(cy)):
-        raise GeometryError(f"centre_xy must be finite, got {centre_xy!r}")
+    cx, cy = check_vector(centre_xy, "centre_xy (x, y)", length=2, unit="m", error=GeometryError)
     return cx, cy
 
 
@@ -132,9 +129,9 @@ def rasterise(
     nx, ny, nz = shape
     occ = np.zeros(shape, dtype=bool)
     # Heights are above ground, and the ground is z = origin[2]: compare in those terms.
-    z_centres = (np.arange(nz) + 0.5) * dx
-    xs = origin[0] + (np.arange(nx) + 0.5) * dx
-    ys = origin[1] + (np.arange(ny) + 0.5) * dx
+    z_centres = cell_centres(nz, dx)
+    xs = cell_centres(nx, dx, origin[0])
+    ys = cell_centres(ny, dx, origin[1])
     n_clipped = 0
     for k, (poly, (base, top)) in enumerate(zip(polygons, heights)):
         xmin, ymin, xmax, ymax = poly.bounds

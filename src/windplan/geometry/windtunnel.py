@@ -34,6 +34,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from windplan.conventions import cell_centres
 from windplan.geometry.errors import GeometryError, check_positive
 from windplan.geometry.scene import Box, Scene, extrude, grid_shape
 
@@ -88,7 +89,7 @@ def primitive_scene(
     shape = grid_shape(extent, dx)
     scene_box = Box((0.0, 0.0, 0.0), tuple(n * dx for n in shape))
     occ = np.zeros(shape, dtype=bool)
-    xs, ys, zs = ((np.arange(n) + 0.5) * dx for n in shape)
+    xs, ys, zs = (cell_centres(n, dx) for n in shape)
     everything = (slice(None), slice(None))
     for k, box in enumerate(boxes):
         _check_inside(box, scene_box, f"box {k}")

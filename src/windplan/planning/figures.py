@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
+from windplan.conventions import cell_centre
 from windplan.geometry.scene import Box, Scene
 from windplan.planning.plan import Plan
 from windplan.plotting import pyplot
@@ -52,9 +53,9 @@ def plot_plans(scene: Scene, corridor: Box | None, plans: Sequence[tuple[str, Pl
     vmax = np.nanpercentile(field, 99.5)
     paths = []
     views = [("plans_top.png", field[:, :, k], scene.occupancy[:, :, k], (ox, ox + ex, oy, oy + ey), (0, 1),
-              f"{challenge_label} at z = {oz + (k + 0.5) * scene.dx:.2f} m (corridor floor)"),
+              f"{challenge_label} at z = {float(cell_centre(k, oz, scene.dx)):.2f} m (corridor floor)"),
              ("plans_side.png", field[:, j, :], scene.occupancy[:, j, :], (ox, ox + ex, oz, oz + ez), (0, 2),
-              f"{challenge_label} at y = {oy + (j + 0.5) * scene.dx:.2f} m")]
+              f"{challenge_label} at y = {float(cell_centre(j, oy, scene.dx)):.2f} m")]
     for name, cut, solid, extent, axes, title in views:
         fig, ax = plt.subplots(figsize=(8, 8 * (extent[3] - extent[2]) / (extent[1] - extent[0]) + 1.2),
                                constrained_layout=True)

@@ -6,7 +6,8 @@ import math
 
 import numpy as np
 
-from windplan.conventions import cell_index
+from windplan.checks import check_number
+from windplan.conventions import cell_centres, cell_index
 from windplan.geometry.interpolate import trilinear
 from windplan.geometry.sdf import signed_distance
 from windplan.planning.errors import PlanningError
@@ -44,12 +45,10 @@ class ClearanceChecker:
         occ = np.asarray(occupancy)
         if occ.ndim != 3 or occ.dtype != bool:
             raise PlanningError(f"occupancy must be a boolean (nx, ny, nz) array, got {occ.dtype} {occ.shape}")
-        if not (math.isfinite(dx) and dx > 0):
-            raise PlanningError(f"dx must be a positive number of metres, got {dx!r}")
-        if not (math.isfinite(radius) and radius >= 0):
-            raise PlanningError(f"clearance radius must be >= 0 m, got {radius!r}")
+        dx = check_number(dx, "dx", minimum=0, strict=True, unit="m", error=PlanningError)
+        radius = check_number(radius, "clearance radius", minimum=0, unit="m", error=PlanningError)
         self.occupancy = occ
-        self.dx = float(dx)
+        self.dx = dx
         self.origin = np.asarray(origin, dtype=float)
         self.radius = float(radius)
         self.upper = self.origin + np.asarray(occ.shape) * self.dx
@@ -99,7 +98,7 @@ class ClearanceChecker:
         m = self.dx / 2 if margin is None else float(margin)
         out = np.array(cost, dtype=np.float64, copy=True)
         too_close = self.sdf < self.radius + m
-        z_centres = self.origin[2] + (np.arange(self.occupancy.shape[2]) + 0.5) * self.dx
+        z_centres = cell_centres(self.occupancy.shape[2], self.dx, self.origin[2])
         too_close |= (z_centres < self.origin[2] + self.radius)[None, None, :]
         out[too_close] = np.inf
         return out

@@ -117,7 +117,8 @@ from typing import Literal
 
 import numpy as np
 
-from windplan.conventions import cell_index
+from windplan.checks import check_number
+from windplan.conventions import cell_centre, cell_index
 from windplan.errors import plain
 from windplan.geometry.scene import Box
 from windplan.planning import _kernels
@@ -314,9 +315,7 @@ def find_path(
         an impassable cell, a goal that cannot be reached inside the corridor, or a variation
         field of another grid or not finite on passable cells.
     """
-    dx = float(dx)
-    if not math.isfinite(dx) or dx <= 0:
-        raise PlanningError(f"dx must be a positive number of metres, got {dx!r}")
+    dx = check_number(dx, "dx", minimum=0, strict=True, unit="m", error=PlanningError)
     c = check_cost(cost)
     var = check_variation(variation, c)
     org = _as_point("origin", origin)
@@ -411,7 +410,7 @@ def find_path(
     flat_arr = np.asarray(flat, np.int64)
     cells = np.stack([flat_arr // strides[0], (flat_arr // strides[1]) % pshape[1], flat_arr % pshape[2]], axis=1)
     cells = cells - 1 + lo
-    points = org + (cells + 0.5) * dx
+    points = cell_centre(cells, org, dx)
     return PathResult(cells=cells, points=points, cost=float(total), settled=int(settled), method=method, seconds=seconds)
 
 

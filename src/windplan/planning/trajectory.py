@@ -31,6 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.interpolate import BSpline, make_interp_spline
 
+from windplan.checks import check_number
 from windplan.errors import plain
 from windplan.geometry.scene import Box
 from windplan.planning.errors import PlanningError
@@ -228,8 +229,7 @@ def fit_trajectory(
         Bad limits or waypoints, or still unsafe after ``max_rounds`` (the message says where).
     """
     for name, value in (("v_max", v_max), ("a_max", a_max)):
-        if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-            raise PlanningError(f"{name} must be a positive finite number, got {value!r}")
+        check_number(value, name, minimum=0, strict=True, error=PlanningError)
     wp = np.asarray(waypoints, dtype=float)
     if wp.ndim != 2 or wp.shape[1] != 3 or not np.all(np.isfinite(wp)):
         raise PlanningError(f"waypoints must be a finite (m, 3) array, got shape {wp.shape}")

@@ -29,6 +29,8 @@ from typing import Any
 
 import numpy as np
 
+from windplan.checks import check_vector
+from windplan.conventions import cell_centre
 from windplan.geometry import Box, GeometryError, Scene
 from windplan.geometry.tiles import lonlat_to_xy, xy_to_lonlat
 from windplan.tasks.cli import TaskError
@@ -176,13 +178,8 @@ def default_endpoints(spec: Mapping[str, Any], scene: Scene, box: Box, clearance
 
 def _lonlat_point(name: str, value: Any, frame: TileFrame) -> np.ndarray:
     """``[lon, lat, alt]`` to the scene's CRS metres, refused outside the extract or outside the tile."""
-    try:
-        lon, lat, alt = (float(v) for v in value)
-    except (TypeError, ValueError):
-        raise CityRequestError(f"{name}_lonlat must be [lon, lat, alt] (degrees, degrees, metres above the ground), "
-                               f"got {value!r}") from None
-    if not all(math.isfinite(v) for v in (lon, lat, alt)):
-        raise CityRequestError(f"{name}_lonlat must be three finite numbers, got {value!r}")
+    lon, lat, alt = check_vector(value, f"{name}_lonlat", unit="lon, lat [deg], alt [m above the ground]",
+                                 error=CityRequestError)
     try:
         x, y = lonlat_to_xy(lon, lat, frame.crs)
     except GeometryError as exc:
@@ -214,7 +211,7 @@ def _checked(name: str, world: np.ndarray, scene: Scene, frame: TileFrame, box: 
     if scene.occupancy[i, j, k]:
         raise CityRequestError(f"{name} {_fmt(local)} m (tile-local) lies inside a building")
     # The search's own test (ClearanceChecker.inflate): the cell keeps the clearance plus half a cell.
-    if sdf[i, j, k] < clearance_m + scene.dx / 2 or (k + 0.5) * scene.dx < clearance_m:
+    if sdf[i, j, k] < clearance_m + scene.dx / 2 or cell_centre(k, 0.0, scene.dx) < clearance_m:
         raise CityRequestError(f"{name} {_fmt(local)} m (tile-local) lies in a cell closer than "
                                f"{clearance_m + scene.dx / 2:g} m to a building (the clearance {clearance_m:g} m plus "
                                f"half a cell) or {clearance_m:g} m to the ground")
@@ -241,13 +238,7 @@ def endpoints(spec: Mapping[str, Any], scene: Scene, box: Box, clearance_m: floa
             chosen[name] = _checked(name, _lonlat_point(name, lonlat, frame), scene, frame, box, sdf, clearance_m)
             how[name] = "lonlat"
         elif local is not None:
-            try:
-                p = np.asarray([float(v) for v in local])
-            except (TypeError, ValueError):
-                p = np.empty(0)
-            if p.shape != (3,) or not np.all(np.isfinite(p)):
-                raise CityRequestError(f"{name} must be three finite tile-local coordinates [x, y, z] in metres, "
-                                       f"got {local!r}")
+            p = np.array(check_vector(local, name, unit="tile-local x, y, z in m", error=CityRequestError))
             chosen[name] = _checked(name, frame.to_world(p), scene, frame, box, sdf, clearance_m)
             how[name] = "tile-local"
     if len(chosen) < 2:

@@ -27,7 +27,6 @@ from __future__ import annotations
 
 import functools
 import logging
-import math
 import os
 import re
 import shutil
@@ -36,7 +35,8 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any, TypeVar
 
-from windplan.errors import WindplanError, plain
+from windplan.checks import check_number
+from windplan.errors import WindplanError
 
 T = TypeVar("T")
 
@@ -45,26 +45,13 @@ class TaskError(WindplanError, ValueError):
     """A request a task cannot serve: a bad or missing config value (the message names it and how to fix it)."""
 
 
-def config_number(value: Any, key: str, *, minimum: float | None = None, unit: str = "",
-                  error: type[TaskError] | None = None) -> float:
-    """A config value that must be a finite number (>= ``minimum``), as a float; else ``error`` (a
-    :class:`TaskError`) naming ``key`` and the value."""
-    error = error or TaskError
-    shown = f"{key}={value}"
-    unit_text = f" [{unit}]" if unit else ""
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        try:
-            number = float(value) if isinstance(value, str) else math.nan
-        except ValueError:
-            number = math.nan
-        if not math.isfinite(number):
-            raise error(f"{key} must be a number{unit_text}, got {shown}")
-        value = number
-    if not math.isfinite(value):
-        raise error(f"{key} must be a finite number{unit_text}, got {shown}")
-    if minimum is not None and value < minimum:
-        raise error(f"{key} must be >= {plain(minimum)}{' ' + unit if unit else ''}, got {shown}")
-    return float(value)
+def config_number(value: Any, key: str, *, minimum: float | None = None, unit: str = "", integer: bool = False,
+                  error: type[TaskError] | None = None) -> Any:
+    """A config value that must be a finite number (>= ``minimum``; whole with ``integer``), as a float
+    (an int); else ``error`` (a :class:`TaskError`) naming ``key`` and the value
+    (:func:`windplan.checks.check_number`)."""
+    return check_number(value, key, minimum=minimum, unit=unit, integer=integer, error=error or TaskError,
+                        shown=f"{key}={value}")
 
 
 def user_error(exc: BaseException) -> BaseException | None:

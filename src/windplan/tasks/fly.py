@@ -213,10 +213,7 @@ def format_metrics(summary: dict[str, dict[str, Any]]) -> str:
 
 def _count(value: Any, key: str) -> int:
     """A config value that must be a whole number >= 1."""
-    number = config_number(value, key, minimum=1, error=FlyTaskError)
-    if number != int(number):
-        raise FlyTaskError(f"{key} must be a whole number >= 1, got {key}={value}")
-    return int(number)
+    return config_number(value, key, minimum=1, integer=True, error=FlyTaskError)
 
 
 def run(cfg: DictConfig) -> dict[str, Any]:

@@ -210,7 +210,7 @@ def _city_setup(cfg: DictConfig, spec: dict[str, Any], scene: Scene) -> tuple[Bo
 
 def compute(cfg: DictConfig) -> tuple[Scene, Box | None, list[Case], list[dict[str, Any]], Any]:
     """Plan every selected source and judge it on the CFD field; writes nothing."""
-    speed = config_number(cfg.speed, "speed", minimum=0.0, unit="m/s", error=PlanTaskError)
+    speed = config_number(cfg.speed, "speed", minimum=0, unit="m/s", error=PlanTaskError)
     wind_from = config_number(cfg.wind_from_deg, "wind_from_deg", unit="deg", error=PlanTaskError)
     spec = OmegaConf.to_container(cfg.scenario, resolve=True, throw_on_missing=True)
     scene = build_scene(spec)

@@ -2,11 +2,11 @@
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
 from typing import Any
 
+from windplan.checks import check_number, check_vector
 from windplan.flight.errors import FlightError
 
 INSTALL_HINT = 'pip install -e ".[flight]"'
@@ -99,23 +99,12 @@ class CflibOptions:
             raise FlightError(f"unknown estimator {self.estimator!r}; this backend waits on the Kalman filter: "
                               f"{sorted(ESTIMATORS)}")
         for name in _POSITIVE + _NON_NEGATIVE + ("log_rate_hz",):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-                raise FlightError(f"{name} must be a finite number, got {value!r}")
-            if name in _POSITIVE and value <= 0:
-                raise FlightError(f"{name} must be > 0, got {value!r}")
-            if name in _NON_NEGATIVE and value < 0:
-                raise FlightError(f"{name} must be >= 0, got {value!r}")
-            object.__setattr__(self, name, float(value))
+            bound = {"minimum": 0, "strict": name in _POSITIVE} if name != "log_rate_hz" else {}
+            object.__setattr__(self, name, check_number(getattr(self, name), name, error=FlightError, **bound))
         if self.log_rate_hz not in LOG_RATES_HZ:
             raise FlightError(f"log_rate_hz must be one of {LOG_RATES_HZ} (>= 50 Hz in the firmware's 10 ms "
                               f"steps), got {self.log_rate_hz!r}")
-        try:
-            offset = tuple(float(v) for v in self.frame_offset)
-        except (TypeError, ValueError):
-            offset = ()
-        if len(offset) != 3 or not all(math.isfinite(v) for v in offset):
-            raise FlightError(f"frame_offset must be 3 finite numbers [m], got {self.frame_offset!r}")
+        offset = check_vector(self.frame_offset, "frame_offset", unit="m", error=FlightError)
         tid = self.trajectory_id
         if isinstance(tid, bool) or not isinstance(tid, int) or not 0 <= tid <= 255:
             raise FlightError(f"trajectory_id must be an integer 0..255, got {tid!r}")
