@@ -35,7 +35,7 @@ from windplan.files import atomic_path
 from windplan.geometry.rotation import fields_to_world, to_model_frame
 from windplan.geometry.scene import Scene
 from windplan.model.film_unet import FilmUNet
-from windplan.model.schema import CHECKPOINT_FORMAT, CHECKPOINT_KEY, normalise_inputs
+from windplan.model.schema import CHECKPOINT_FORMAT, CHECKPOINT_KEY, describe_checkpoint, normalise_inputs
 
 log = logging.getLogger(__name__)
 
@@ -80,11 +80,8 @@ class Surrogate:
         return self
 
     def describe(self) -> dict[str, Any]:
-        """The plain-data description stored in checkpoints (see :data:`CHECKPOINT_KEY`)."""
-        from windplan import __version__
-
-        return {"format": CHECKPOINT_FORMAT, "windplan_version": __version__, "net": dict(self.net.config),
-                "stats": self.stats.as_dict(), "dx": self.dx, "channels": list(self.channels)}
+        """The plain-data description stored in checkpoints (:func:`~windplan.model.schema.describe_checkpoint`)."""
+        return describe_checkpoint(self.net.config, self.stats, self.dx, self.channels)
 
     def save(self, path: str | os.PathLike[str]) -> Path:
         """Write a slim surrogate file (description and weights, no optimizer state) that

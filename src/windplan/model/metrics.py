@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import torch
 
 #: Samples whose target norm is below this (still air: the CFD stage writes exact zeros at
@@ -36,3 +38,17 @@ def normalised_l2(pred: torch.Tensor, target: torch.Tensor, fluid: torch.Tensor,
     den = torch.linalg.vector_norm(ref.double(), dim=1)
     valid = den > MIN_TARGET_NORM
     return torch.where(valid, num / den.clamp_min(MIN_TARGET_NORM), torch.zeros_like(num)).float(), valid
+
+
+def channel_nl2(pred: torch.Tensor, target: torch.Tensor, fluid: torch.Tensor,
+                channels: Sequence[str]) -> dict[str, tuple[torch.Tensor, torch.Tensor]]:
+    """:func:`normalised_l2` overall (``"nl2"``) and of each channel (``"nl2_<c>"`` for ``c`` in ``channels``,
+    the names of ``pred``'s channels in order): the metrics training logs and every evaluation reports."""
+    return {name: normalised_l2(pred, target, fluid, chans)
+            for name, chans in [("nl2", None), *((f"nl2_{c}", [i]) for i, c in enumerate(channels))]}
+
+
+def nl2_values(pred: torch.Tensor, target: torch.Tensor, fluid: torch.Tensor, channels: Sequence[str]) -> dict[str, float]:
+    """:func:`channel_nl2` of one sample as floats, NaN where the target's norm is too small to divide by."""
+    return {name: float(nl2[0]) if bool(valid[0]) else float("nan")
+            for name, (nl2, valid) in channel_nl2(pred, target, fluid, channels).items()}

@@ -16,12 +16,11 @@ import lightning as L
 import numpy as np
 import torch
 
-from windplan import __version__
 from windplan.conventions import FIELD_CHANNELS
 from windplan.data.stats import NormStats, fields_to_targets, targets_to_fields
 from windplan.model.film_unet import FilmUNet
-from windplan.model.metrics import normalised_l2
-from windplan.model.schema import CHECKPOINT_FORMAT, CHECKPOINT_KEY, normalise_inputs
+from windplan.model.metrics import channel_nl2
+from windplan.model.schema import CHECKPOINT_KEY, describe_checkpoint, normalise_inputs
 
 log = logging.getLogger(__name__)
 
@@ -153,8 +152,7 @@ class SurrogateModule(L.LightningModule):
         self.log(f"{stage}/loss", self._loss(pred_n, batch["fields"], batch["fluid"], batch["speed"]), batch_size=bsz,
                  sync_dist=True)
         pred = self.denormalise(pred_n, batch["speed"]) * batch["fluid"]
-        for name, chans in [("nl2", None), *((f"nl2_{c}", [i]) for i, c in enumerate(self.hparams.channels))]:
-            nl2, valid = normalised_l2(pred, batch["fields"], batch["fluid"], chans)
+        for name, (nl2, valid) in channel_nl2(pred, batch["fields"], batch["fluid"], self.hparams.channels).items():
             n = int(valid.sum())
             # Weighting each batch's mean by its count of valid samples makes the epoch value a per-sample mean.
             value = nl2.sum() / max(n, 1)
@@ -205,10 +203,8 @@ class SurrogateModule(L.LightningModule):
 
     # --- checkpoints ---------------------------------------------------------------------
     def describe(self) -> dict[str, Any]:
-        """Plain-data description of the surrogate (no classes: safe under ``weights_only=True``)."""
-        return {"format": CHECKPOINT_FORMAT, "windplan_version": __version__, "net": dict(self.net.config),
-                "stats": self.stats.as_dict(), "dx": float(self.hparams.dx),
-                "channels": list(self.hparams.channels)}
+        """Plain-data description of the surrogate (:func:`~windplan.model.schema.describe_checkpoint`)."""
+        return describe_checkpoint(self.net.config, self.stats, self.hparams.dx, self.hparams.channels)
 
     def on_save_checkpoint(self, checkpoint: dict[str, Any]) -> None:
         checkpoint[CHECKPOINT_KEY] = self.describe()

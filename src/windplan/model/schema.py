@@ -5,6 +5,9 @@ Kept free of Lightning so that a planner loading a surrogate imports only torch.
 
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
+from typing import Any
+
 import torch
 
 from windplan.data.stats import NormStats
@@ -15,6 +18,15 @@ CHECKPOINT_KEY = "windplan_surrogate"
 #: Format 1: outputs are normalised targets scaled by the incident speed
 #: (:func:`windplan.data.stats.speed_scale_factors`); a change of that meaning bumps the format.
 CHECKPOINT_FORMAT = 1
+
+
+def describe_checkpoint(net: Mapping[str, Any], stats: NormStats, dx: float, channels: Sequence[str]) -> dict[str, Any]:
+    """The plain-data description under :data:`CHECKPOINT_KEY` (no classes: safe under ``weights_only=True``):
+    the network's keyword arguments, the normalisation statistics, the grid spacing [m] and the channels."""
+    from windplan import __version__
+
+    return {"format": CHECKPOINT_FORMAT, "windplan_version": __version__, "net": dict(net), "stats": stats.as_dict(),
+            "dx": float(dx), "channels": [str(c) for c in channels]}
 
 
 def normalise_inputs(sdf: torch.Tensor, dx: float, stats: NormStats) -> torch.Tensor:

@@ -30,7 +30,7 @@ from windplan.data.dataset import read_model_frame
 from windplan.data.transforms import fit_grid, unfit_grid
 from windplan.errors import plain, plural
 from windplan.model.inference import Surrogate, load_surrogate
-from windplan.model.metrics import normalised_l2
+from windplan.model.metrics import nl2_values
 from windplan.tasks.cli import TaskError
 
 log = logging.getLogger(__name__)
@@ -66,11 +66,7 @@ def mean_fields(datamodule: Any, max_samples: int, channels: list[str], seed: in
 def _nl2_row(pred: np.ndarray, target: np.ndarray, fluid: np.ndarray, channels: list[str]) -> dict[str, float]:
     p, t = torch.from_numpy(pred)[None], torch.from_numpy(target)[None]
     m = torch.from_numpy(fluid.astype(np.float32))[None, None]
-    row: dict[str, float] = {}
-    for name, chans in [("nl2", None), *((f"nl2_{c}", [i]) for i, c in enumerate(channels))]:
-        nl2, valid = normalised_l2(p, t, m, chans)
-        row[name] = float(nl2[0]) if bool(valid[0]) else float("nan")
-    return row
+    return nl2_values(p, t, m, channels)
 
 
 def evaluate(surrogate: Surrogate, datamodule: Any, split: str = "test", figure_sample: int = 0,
