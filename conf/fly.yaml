@@ -21,4 +21,5 @@ workers: 1        # simulated trials in parallel processes (the cflib backend al
 cfd_flow: null
 # Given to every backend:
 geofence_margin_m: 0.3   # [m] the fence is the plan's corridor grown by this, clipped to the scene
+                         # (windplan.flight.geofence.DEFAULT_MARGIN_M; tests/test_one_rule.py keeps them equal)
 log_rate_hz: 100.0       # [Hz] flight-log rate (the cflib backend logs at least 50 Hz)

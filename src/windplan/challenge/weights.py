@@ -60,8 +60,13 @@ class ChallengeWeights:
 
     @classmethod
     def naive(cls, **overrides: float) -> ChallengeWeights:
-        """The paper's flow-naive baseline: ``w1 = w4 = 0`` (obstacles known, wind ignored)."""
-        return replace(cls(), w1=0.0, w4=0.0, **overrides)
+        """The paper's flow-naive baseline of the default weights (:meth:`flow_naive`), some overridden."""
+        return replace(cls().flow_naive(), **overrides)
+
+    def flow_naive(self) -> ChallengeWeights:
+        """These weights without the wind: ``w1 = w4 = 0`` (obstacles known, wind ignored), the paper's
+        flow-naive plan. The one place the rule is written."""
+        return replace(self, w1=0.0, w4=0.0)
 
     @classmethod
     def reweighted(cls, w2: float = 3.0, **overrides: float) -> ChallengeWeights:

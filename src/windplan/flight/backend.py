@@ -17,7 +17,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
 from windplan.conventions import GRAVITY
-from windplan.flight.geofence import Geofence
+from windplan.flight.geofence import DEFAULT_MARGIN_M, Geofence
 from windplan.flight.log import FlightLog
 from windplan.planning import Plan
 
@@ -89,7 +89,7 @@ class NullBackend:
 
     name = "null"
 
-    def __init__(self, *, log_rate_hz: float = 100.0, geofence_margin_m: float = 0.3) -> None:
+    def __init__(self, *, log_rate_hz: float = 100.0, geofence_margin_m: float = DEFAULT_MARGIN_M) -> None:
         self.log_rate_hz = float(log_rate_hz)
         self.geofence_margin_m = float(geofence_margin_m)
 

@@ -20,6 +20,9 @@ from windplan.flight.errors import FlightError
 from windplan.geometry.scene import Box
 from windplan.planning import Plan
 
+#: [m] The default growth of the corridor (every backend's and fly.py's ``geofence_margin_m``): a few times the
+#: tracking error a small quadrotor flies in gusty air, so a fence breach means a failure, not noise.
+DEFAULT_MARGIN_M = 0.3
 
 @dataclass(frozen=True)
 class Geofence:

@@ -56,7 +56,7 @@ from windplan.conventions import GRAVITY
 from windplan.flight.backend import log_clock, resample, resample_attitude
 from windplan.flight.dynamics import rotation_matrix
 from windplan.flight.errors import FlightError
-from windplan.flight.geofence import Geofence
+from windplan.flight.geofence import DEFAULT_MARGIN_M, Geofence
 from windplan.flight.log import FlightLog
 from windplan.flight.wind import CfdWind, _check_grid, check_occupancy
 from windplan.planning import ClearanceChecker, Plan
@@ -250,7 +250,8 @@ class SimBackend:
         lets the gusts and the controller's residual settle, as a real vehicle hovers after
         take-off; without the integral it lets the drag offset build (PD poles -2 +- 1.6j 1/s).
     geofence_margin_m
-        Growth [m] of the plan's corridor for the geofence (0.3, as the null backend).
+        Growth [m] of the plan's corridor for the geofence
+        (:data:`~windplan.flight.geofence.DEFAULT_MARGIN_M`, as every backend).
     landing_speed_m_s
         Descent speed [m/s] of the fail-safe landing (0.3).
     tracking_lost_at_s
@@ -283,7 +284,7 @@ class SimBackend:
         position_ki: float | tuple[float, float, float] = DEFAULT_KI,
         integral_limit_m_s2: float | tuple[float, float, float] = DEFAULT_INTEGRAL_LIMIT,
         settle_s: float = 2.0,
-        geofence_margin_m: float = 0.3,
+        geofence_margin_m: float = DEFAULT_MARGIN_M,
         landing_speed_m_s: float = 0.3,
         tracking_lost_at_s: float | None = None,
         wind_source: str = "cfd",

@@ -8,6 +8,7 @@ from typing import Any
 
 from windplan.checks import check_number, check_vector
 from windplan.flight.errors import FlightError
+from windplan.flight.geofence import DEFAULT_MARGIN_M
 
 INSTALL_HINT = 'pip install -e ".[flight]"'
 #: ``stabilizer.controller`` values of the Crazyflie firmware.
@@ -81,7 +82,7 @@ class CflibOptions:
     takeoff_duration_s: float = 2.0
     land_duration_s: float = 2.0
     goto_speed_mps: float = 0.3
-    geofence_margin_m: float = 0.3
+    geofence_margin_m: float = DEFAULT_MARGIN_M
     mocap_timeout_s: float = 5.0
     connect_timeout_s: float = 10.0
     estimator_timeout_s: float = 10.0
