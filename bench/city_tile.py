@@ -28,6 +28,8 @@ from typing import Any
 
 import numpy as np
 
+from windplan.checks import ArgumentParser, argument
+
 REPO = Path(__file__).resolve().parents[1]
 
 
@@ -67,16 +69,12 @@ def errors(pred: np.ndarray, target: np.ndarray, occupancy: np.ndarray, channels
     wind), as ``val/nl2`` is logged."""
     import torch
 
-    from windplan.model.metrics import normalised_l2
+    from windplan.model.metrics import nl2_values
 
     p = torch.from_numpy(along_wind(pred, wind_from_deg)[None])
     t = torch.from_numpy(along_wind(target, wind_from_deg)[None])
     fluid = torch.from_numpy(~occupancy)[None, None].float()
-    out = {}
-    for name, chans in [("nl2", None), *((f"nl2_{c}", [i]) for i, c in enumerate(channels))]:
-        value, valid = normalised_l2(p, t, fluid, chans)
-        out[name] = float(value[0]) if bool(valid[0]) else float("nan")
-    return out
+    return nl2_values(p, t, fluid, channels)
 
 
 def evaluate(checkpoint: Path, flows: list[Path], z0: float, z_ref: float) -> list[dict[str, Any]]:
@@ -135,16 +133,16 @@ def table(rows: list[dict[str, Any]]) -> str:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("flows", nargs="+", type=Path, help="flow shards (flow.h5) or directories of shards")
     parser.add_argument("--checkpoint", type=Path, default=REPO / "data" / "models" / "surrogate_city.pt")
-    parser.add_argument("--z0", type=float, default=0.5, help="roughness length of the inflow baseline [m]")
-    parser.add_argument("--z-ref", type=float, default=10.0, help="reference height of the inflow baseline [m]")
-    parser.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's choice)")
+    parser.add_argument("--z0", type=argument(minimum=0, strict=True, unit="m"), default=0.5, help="roughness length of the inflow baseline [m]")
+    parser.add_argument("--z-ref", type=argument(minimum=0, strict=True, unit="m"), default=10.0, help="reference height of the inflow baseline [m]")
+    parser.add_argument("--threads", type=argument(minimum=1, integer=True), default=None, help="torch threads (default: torch's choice)")
     parser.add_argument("--json", type=Path, help="also write the rows here")
     args = parser.parse_args()
     if not args.checkpoint.is_file():
-        sys.exit(f"city_tile.py: no checkpoint at {args.checkpoint}: pass --checkpoint=<4 m surrogate>")
+        sys.exit(f"error: no checkpoint at {args.checkpoint}: pass --checkpoint=<4 m surrogate>")
     if args.threads:
         import torch
 
@@ -152,7 +150,7 @@ def main() -> None:
     print(f"load average before: {os.getloadavg()[0]:.2f}; checkpoint {args.checkpoint}")
     rows = evaluate(args.checkpoint, args.flows, args.z0, args.z_ref)
     if not rows:
-        sys.exit("city_tile.py: no samples in the given flows")
+        sys.exit("error: no samples in the given flows")
     print(table(rows))
     print(f"load average after: {os.getloadavg()[0]:.2f}")
     if args.json:

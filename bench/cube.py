@@ -33,6 +33,7 @@ import time
 import numpy as np
 
 from windplan.cfd import Inflow
+from windplan.checks import ArgumentParser, argument
 from windplan.geometry import Scene
 
 PUBLISHED_XR_OVER_H = 1.612  # Martinuzzi & Tropea (1993), J. Fluids Eng. 115:85-92
@@ -78,18 +79,18 @@ def cube_scene(h: int, width: float, upstream: float, downstream: float, buffer_
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--cells", type=int, default=8, help="cube height H in cells")
-    parser.add_argument("--steps", type=int, default=None, help="time steps (default 3,000 H: the same time in H/U)")
-    parser.add_argument("--average-from", type=float, default=0.5, help="fraction of the run before averaging")
-    parser.add_argument("--every", type=int, default=20, help="steps between samples")
-    parser.add_argument("--blocks", type=int, default=4, help="blocks of the averaging window for the spread")
-    parser.add_argument("--threads", type=int, default=1)
-    parser.add_argument("--smagorinsky", type=float, default=0.1)
-    parser.add_argument("--width", type=float, default=6.0, help="periodic spacing of the cubes [H]")
-    parser.add_argument("--upstream", type=float, default=3.0, help="inlet to front face [H]")
-    parser.add_argument("--downstream", type=float, default=8.0, help="rear face to sponge [H]")
-    parser.add_argument("--search", type=float, default=4.0, help="x_r is searched within this distance [H]")
+    parser = ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--cells", type=argument(minimum=2, integer=True), default=8, help="cube height H in cells")
+    parser.add_argument("--steps", type=argument(minimum=1, integer=True), default=None, help="time steps (default 3,000 H: the same time in H/U)")
+    parser.add_argument("--average-from", type=argument(minimum=0, maximum=1, strict_maximum=True), default=0.5, help="fraction of the run before averaging")
+    parser.add_argument("--every", type=argument(minimum=1, integer=True), default=20, help="steps between samples")
+    parser.add_argument("--blocks", type=argument(minimum=1, integer=True), default=4, help="blocks of the averaging window for the spread")
+    parser.add_argument("--threads", type=argument(minimum=1, integer=True), default=1)
+    parser.add_argument("--smagorinsky", type=argument(minimum=0), default=0.1)
+    parser.add_argument("--width", type=argument(minimum=0, strict=True), default=6.0, help="periodic spacing of the cubes [H]")
+    parser.add_argument("--upstream", type=argument(minimum=0, strict=True), default=3.0, help="inlet to front face [H]")
+    parser.add_argument("--downstream", type=argument(minimum=0, strict=True), default=8.0, help="rear face to sponge [H]")
+    parser.add_argument("--search", type=argument(minimum=0, strict=True), default=4.0, help="x_r is searched within this distance [H]")
     parser.add_argument("--engine", choices=("lbmpy", "xlb"), default="lbmpy",
                         help="CFD engine (xlb: JAX backend, D3Q19 Smagorinsky-BGK; --threads is ignored)")
     args = parser.parse_args()

@@ -15,6 +15,7 @@ import statistics
 import time
 from pathlib import Path
 
+from windplan.checks import ArgumentParser, argument
 from windplan.geometry.osm import load_buildings
 from windplan.geometry.sdf import signed_distance
 from windplan.geometry.tiles import cut_tile, densest_centre
@@ -34,8 +35,8 @@ def timed(fn, repeats: int) -> tuple[float, object]:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--repeats", type=int, default=10)
+    parser = ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--repeats", type=argument(minimum=1, integer=True), default=10)
     args = parser.parse_args()
 
     t0 = time.perf_counter()

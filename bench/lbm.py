@@ -30,6 +30,7 @@ import numpy as np
 
 from windplan.cfd import Inflow, Schedule
 from windplan.cfd.schedule import flow_through_steps
+from windplan.checks import ArgumentParser, argument, check_number
 from windplan.geometry import Scene
 
 
@@ -195,21 +196,24 @@ def drift(shape: tuple[int, int, int], steps: int, threads: int) -> None:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--threads", type=int, default=2)
-    parser.add_argument("--steps", type=int, default=100, help="time steps per timed block")
-    parser.add_argument("--repeats", type=int, default=5)
+    parser = ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--threads", type=argument(minimum=1, integer=True), default=2)
+    parser.add_argument("--steps", type=argument(minimum=1, integer=True), default=100, help="time steps per timed block")
+    parser.add_argument("--repeats", type=argument(minimum=1, integer=True), default=5)
     parser.add_argument("--every", default="1,10",
                         help="steps between samples in the overhead test, comma-separated (1 is the worst case)")
     parser.add_argument("--drift", action="store_true", help="also measure the outlet density drift")
-    parser.add_argument("--drift-steps", type=int, default=5000)
-    parser.add_argument("--xlb-steps", type=int, default=20, help="time steps per timed XLB block (it is slower)")
-    parser.add_argument("--xlb-repeats", type=int, default=3)
+    parser.add_argument("--drift-steps", type=argument(minimum=1, integer=True), default=5000)
+    parser.add_argument("--xlb-steps", type=argument(minimum=1, integer=True), default=20, help="time steps per timed XLB block (it is slower)")
+    parser.add_argument("--xlb-repeats", type=argument(minimum=1, integer=True), default=3)
     parser.add_argument("--no-xlb", action="store_true", help="skip XLB even when it is installed")
-    parser.add_argument("--campaign-repeats", type=int, default=3, help="samples per path and grid (0 skips them)")
+    parser.add_argument("--campaign-repeats", type=argument(minimum=0, integer=True), default=3, help="samples per path and grid (0 skips them)")
     parser.add_argument("--only-campaign", action="store_true", help="only the campaign samples")
     args = parser.parse_args()
-    everies = [int(e) for e in args.every.split(",")]
+    try:
+        everies = [check_number(e, "each", minimum=1, integer=True, shown=e) for e in args.every.split(",")]
+    except ValueError as exc:
+        parser.error(f"argument --every: {exc}")
     if args.only_campaign:
         campaign_samples(args.threads, max(1, args.campaign_repeats))
         return

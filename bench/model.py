@@ -42,6 +42,8 @@ import time
 from pathlib import Path
 from typing import Any
 
+from windplan.checks import ArgumentParser, argument
+
 GRIDS = {"small": (64, 64, 24), "paper": (256, 256, 80), "city": (256, 256, 32)}
 CITY_CHECKPOINT = Path(__file__).resolve().parents[1] / "data" / "models" / "surrogate_city.pt"
 
@@ -193,14 +195,14 @@ def _city(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--quick", action="store_true", help="skip the paper-size network at 256 x 256 x 80")
-    parser.add_argument("--repeats", type=int, default=3)
-    parser.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's choice)")
+    parser.add_argument("--repeats", type=argument(minimum=1, integer=True), default=3)
+    parser.add_argument("--threads", type=argument(minimum=1, integer=True), default=None, help="torch threads (default: torch's choice)")
     parser.add_argument("--only-city", action="store_true", help="only the city model against its CFD")
     parser.add_argument("--city-checkpoint", default=str(CITY_CHECKPOINT))
-    parser.add_argument("--cfd-steps", type=int, default=200, help="lbmpy steps per timed block in the city case")
-    parser.add_argument("--cfd-threads", type=int, default=1, help="lbmpy threads in the city case")
+    parser.add_argument("--cfd-steps", type=argument(minimum=1, integer=True), default=200, help="lbmpy steps per timed block in the city case")
+    parser.add_argument("--cfd-threads", type=argument(minimum=1, integer=True), default=1, help="lbmpy threads in the city case")
     parser.add_argument("--case", help=argparse.SUPPRESS)  # preset:kind:grid, run by the parent process
     args = parser.parse_args()
     if args.threads:

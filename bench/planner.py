@@ -20,6 +20,7 @@ load average, which is printed first.
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import subprocess
 import sys
@@ -27,6 +28,8 @@ import time
 
 import numpy as np
 from scipy import ndimage
+
+from windplan.checks import ArgumentParser, argument
 
 SHAPES = {64: (64, 64, 20), 128: (128, 128, 40), 256: (256, 256, 80)}
 
@@ -94,11 +97,16 @@ def first_call(size: int, obstacle_cost: float) -> None:
     print(f"fresh process, {SHAPES[size]}: import {t1 - t0:.2f} s, first find_path {t3 - t2:.2f} s ({res.method})")
 
 
+def _obstacle_cost(text: str) -> float:
+    """The cost inside buildings: ``inf`` (impassable) or a finite number >= 1 (the cheapest cell's cost)."""
+    return math.inf if text.strip().lower() in ("inf", "+inf") else argument(minimum=1)(text)
+
+
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--sizes", type=int, nargs="+", default=[64, 128, 256], choices=sorted(SHAPES))
-    ap.add_argument("--repeat", type=int, default=1, help="best of this many runs per method (by wall time)")
-    ap.add_argument("--obstacle-cost", type=float, default=np.inf)
+    ap.add_argument("--repeat", type=argument(minimum=1, integer=True), default=1, help="best of this many runs per method (by wall time)")
+    ap.add_argument("--obstacle-cost", type=_obstacle_cost, default=np.inf)
     ap.add_argument("--methods", nargs="+", default=list(METHODS), choices=METHODS)
     ap.add_argument("--first-call", action="store_true", help="also time a fresh process's first call")
     ap.add_argument("--child", type=int, help=argparse.SUPPRESS)  # the fresh process itself

@@ -20,13 +20,14 @@ Outputs (plans, flight logs, metrics, figures) are kept under ``--out/<challenge
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
+import sys
 import time
 from pathlib import Path
 
-from hydra import compose, initialize_config_dir
+from windplan.checks import ArgumentParser, argument
+from windplan.errors import WindplanError
 
 ROOT = Path(__file__).resolve().parents[1]
 os.environ.setdefault("WINDPLAN_ROOT", str(ROOT))
@@ -41,24 +42,20 @@ CASES = {"scenario1": ["scenario=scenario1"], "scenario2": ["scenario=scenario2"
          "scenario2_w2": ["scenario=scenario2", "challenge.w2=3"]}
 
 
-def _compose(name: str, overrides: list[str]):
-    with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
-        return compose(config_name=name, overrides=overrides)
-
-
 #: The cases each challenge runs (the w2 re-weighting is a weight of the paper's challenge).
 CHALLENGE_CASES = {"paper": list(CASES), "vehicle": ["scenario1", "scenario2"]}
 
 
 def run_case(challenge: str, case: str, out: Path, trials: int, workers: int, fly_overrides: list[str]) -> dict:
+    from windplan.tasks import compose
     from windplan.tasks.fly import run as fly
     from windplan.tasks.plan import run as plan
 
     where = out / challenge / case
     t0 = time.perf_counter()
-    plan(_compose("plan", [*CASES[case], f"challenge={challenge}", "compare=true", f"paths.output_dir={where / 'plan'}"]))
+    plan(compose("plan", [*CASES[case], f"challenge={challenge}", "compare=true", f"paths.output_dir={where / 'plan'}"]))
     t1 = time.perf_counter()
-    metrics = fly(_compose("fly", [f"plan={where / 'plan'}", "backend=sim", "backend.engine=compiled", f"trials={trials}",
+    metrics = fly(compose("fly", [f"plan={where / 'plan'}", "backend=sim", "backend.engine=compiled", f"trials={trials}",
                                    f"workers={workers}", f"paths.output_dir={where / 'fly'}", *fly_overrides]))
     t2 = time.perf_counter()
     return {"summary": metrics["summary"], "plan_seconds": t1 - t0, "fly_seconds": t2 - t1}
@@ -96,9 +93,12 @@ def goal(results: dict) -> str:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--trials", type=int, default=3)
-    ap.add_argument("--workers", type=int, default=2, help="simulated flights in parallel processes")
+    import argparse
+
+    ap = ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--trials", type=argument(minimum=1, integer=True), default=3)
+    ap.add_argument("--workers", type=argument(minimum=1, integer=True), default=2,
+                    help="simulated flights in parallel processes")
     ap.add_argument("--out", type=Path, default=ROOT / "outputs" / "reproduce")
     ap.add_argument("--cases", nargs="+", default=list(CASES), choices=list(CASES))
     ap.add_argument("--challenges", nargs="+", default=list(CHALLENGE_CASES), choices=list(CHALLENGE_CASES))
@@ -108,7 +108,10 @@ def main() -> None:
     for challenge in args.challenges:
         for case in [c for c in args.cases if c in CHALLENGE_CASES[challenge]]:
             key = f"{challenge}/{case}"
-            results[key] = run_case(challenge, case, args.out, args.trials, args.workers, args.set)
+            try:
+                results[key] = run_case(challenge, case, args.out, args.trials, args.workers, args.set)
+            except WindplanError as exc:  # a bad --set override, a missing wind: one line, as the root scripts say it
+                sys.exit(f"error: {exc}")
             print(f"{key}: planned in {results[key]['plan_seconds']:.1f} s, flown in {results[key]['fly_seconds']:.1f} s",
                   flush=True)
     text = table(results) + "\n\n" + goal(results)

@@ -55,4 +55,4 @@ def test_regret_bench_plans_held_out_samples_and_judges_them_on_cfd(tmp_path, tu
 def test_regret_bench_says_in_one_line_that_the_dataset_is_missing(tmp_path):
     proc = _bench("--dataset", tmp_path / "none", cwd=tmp_path)
     assert proc.returncode == 1
-    assert proc.stderr.strip().count("\n") == 0 and proc.stderr.startswith("no dataset at")
+    assert proc.stderr.strip().count("\n") == 0 and proc.stderr.startswith("error: no dataset at")

@@ -50,7 +50,7 @@ def test_shards_to_training_to_plan_to_flight_to_scores(tmp_path):
                                   f"paths.output_dir={plan_dir}"]))
     (row,) = rows
     flown = load_plan(plan_dir / "plan_surrogate.json")
-    assert flown.source["checkpoint"] == str(checkpoint) and 0 < len(flown.poly4d) <= 31
+    assert flown.provenance.checkpoint == str(checkpoint) and 0 < len(flown.poly4d) <= 31
     _, positions = flown.trajectory.sample(0.02)
     assert flown.corridor is not None and flown.corridor.contains(positions).all()
     assert np.allclose(positions[0], [0.7, 2.0, 0.8]) and np.allclose(positions[-1], [3.3, 1.0, 0.8], atol=1e-6)

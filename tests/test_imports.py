@@ -1,4 +1,5 @@
-"""The import graph of windplan: no cycle, and no stage importing a later one (lazy imports included).
+"""The import graph of windplan: no cycle, and no stage importing a later one (lazy imports included);
+only the task layer touches Hydra, and a ``bench/`` script reaches the task layer only through its face.
 
 The graph is read from the source (every ``import``, also those inside functions), so an
 optional dependency that is not installed cannot hide an edge.
@@ -10,8 +11,12 @@ import ast
 from pathlib import Path
 
 SRC = Path(__file__).resolve().parents[1] / "src"
+BENCH = Path(__file__).resolve().parents[1] / "bench"
 #: The pipeline order; modules directly under windplan (conventions, errors, io, ...) come first.
-STAGES = ("geometry", "cfd", "data", "model", "challenge", "planning", "flight", "tasks")
+STAGES = ("geometry", "cfd", "data", "model", "challenge", "planning", "flight", "study", "tasks")
+#: What a bench script may take from the task layer: its face (``windplan.tasks.compose``) and a task's ``run``,
+#: as a root script does. Anything else there is the task layer's own business.
+TASK_FACE = {"windplan.tasks": {"compose"}}
 
 
 def module_names(root: Path) -> dict[str, Path]:
@@ -106,3 +111,53 @@ def test_the_checks_see_a_cycle_and_a_backward_import(tmp_path):
     assert stage_rank("windplan.geometry.sdf") < stage_rank("windplan.cfd.solver")
     assert stage_rank("windplan.conventions") == 0 and stage_rank("windplan.tasks") == len(STAGES)
 
+
+
+def imported_names(path: Path) -> list[tuple[str, str | None]]:
+    """``(module, name)`` for every import in ``path`` (``name`` None for ``import module``)."""
+    out: list[tuple[str, str | None]] = []
+    for node in ast.walk(ast.parse(path.read_text(), str(path))):
+        if isinstance(node, ast.Import):
+            out += [(alias.name, None) for alias in node.names]
+        elif isinstance(node, ast.ImportFrom) and node.module:
+            out += [(node.module, alias.name) for alias in node.names]
+    return out
+
+
+def task_layer_misuse(path: Path) -> list[str]:
+    """The imports of a script that reach past the task layer's face, or into Hydra itself."""
+    bad = []
+    for module, name in imported_names(path):
+        if module.split(".")[0] in ("hydra", "omegaconf"):
+            bad.append(f"{path.name}: {module}" + (f".{name}" if name else ""))
+        elif module == "windplan.tasks" or module.startswith("windplan.tasks."):
+            allowed = name == "run" and module != "windplan.tasks" or name in TASK_FACE.get(module, set())
+            if not allowed:
+                bad.append(f"{path.name}: {module}" + (f".{name}" if name else ""))
+    return bad
+
+
+def test_only_the_task_layer_touches_hydra():
+    graph = import_graph(SRC / "windplan")
+    stages = [m for m in graph if stage_rank(m) < len(STAGES)]
+    assert len(stages) > 50
+    found = [f"{m}: {module}" for m in stages for module, _ in imported_names(module_names(SRC / "windplan")[m])
+             if module.split(".")[0] in ("hydra", "omegaconf")]
+    assert found == []
+
+
+def test_bench_scripts_reach_the_task_layer_only_through_its_face():
+    scripts = sorted(BENCH.glob("*.py"))
+    assert len(scripts) >= 9
+    assert [bad for script in scripts for bad in task_layer_misuse(script)] == []
+
+
+def test_the_face_check_sees_a_task_internal_and_a_hydra_compose(tmp_path):
+    script = tmp_path / "bench.py"
+    script.write_text("from windplan.tasks.plan import run, challenge_spec\nfrom windplan.tasks import compose\n"
+                      "def f():\n    from hydra import compose, initialize_config_dir\n    import windplan.tasks.fly\n")
+    assert task_layer_misuse(script) == ["bench.py: windplan.tasks.plan.challenge_spec", "bench.py: hydra.compose",
+                                         "bench.py: hydra.initialize_config_dir", "bench.py: windplan.tasks.fly"]
+    graph = {"windplan.study.runner": {"windplan.tasks.plan"}, "windplan.tasks.study": {"windplan.study.runner"}}
+    assert [f"{a} -> {b}" for a, t in graph.items() for b in t if stage_rank(b) > stage_rank(a)] == [
+        "windplan.study.runner -> windplan.tasks.plan"]  # a library stage importing the task layer is backwards

@@ -26,8 +26,8 @@ import numpy as np
 
 
 def check_number(value: Any, name: str, *, minimum: float | None = None, maximum: float | None = None,
-                 strict: bool = False, integer: bool = False, unit: str = "", error: type[Exception] = ValueError,
-                 shown: str | None = None) -> Any:
+                 strict: bool = False, strict_maximum: bool = False, integer: bool = False, unit: str = "",
+                 error: type[Exception] = ValueError, shown: str | None = None) -> Any:
     """``value`` as a float (an int with ``integer``) if it is a finite number in range, else ``error``.
 
     Parameters
@@ -37,7 +37,7 @@ def check_number(value: Any, name: str, *, minimum: float | None = None, maximum
     name
         What the value is, as the user knows it (``"speed"``, ``"vehicle 'cf' mass_kg"``).
     minimum, maximum
-        Bounds; ``strict`` makes both exclusive (``> minimum``, ``< maximum``).
+        Bounds, inclusive unless ``strict`` (``> minimum``) or ``strict_maximum`` (``< maximum``).
     integer
         The value must be a whole number; it is returned as an int.
     unit
@@ -65,19 +65,19 @@ def check_number(value: Any, name: str, *, minimum: float | None = None, maximum
     after = f" {unit}" if unit else ""
     if minimum is not None and (number <= minimum if strict else number < minimum):
         raise error(f"{name} must be {'>' if strict else '>='} {minimum}{after}, got {text}")
-    if maximum is not None and (number >= maximum if strict else number > maximum):
-        raise error(f"{name} must be {'<' if strict else '<='} {maximum}{after}, got {text}")
+    if maximum is not None and (number >= maximum if strict_maximum else number > maximum):
+        raise error(f"{name} must be {'<' if strict_maximum else '<='} {maximum}{after}, got {text}")
     return int(number) if integer else number
 
 
 def argument(*, minimum: float | None = None, maximum: float | None = None, strict: bool = False,
-             integer: bool = False, unit: str = "") -> Callable[[str], Any]:
+             strict_maximum: bool = False, integer: bool = False, unit: str = "") -> Callable[[str], Any]:
     """An ``argparse`` ``type=`` that applies :func:`check_number` (argparse names the option in its message)."""
 
     def parse(text: str) -> Any:
         try:
             return check_number(text, "the value", minimum=minimum, maximum=maximum, strict=strict,
-                                integer=integer, unit=unit, shown=text)
+                                strict_maximum=strict_maximum, integer=integer, unit=unit, shown=text)
         except ValueError as exc:
             raise argparse.ArgumentTypeError(str(exc).removeprefix("the value ")) from None
 

@@ -5,16 +5,18 @@ surrogate files, the OSM download cache), so they all behave alike: the data goe
 temporary file with a unique name in the target's folder, is flushed to disk, gets the mode
 an ordinary ``open(path, "w")`` would give it (``0o666`` less the umask), and only then
 replaces the target in one rename. If writing fails, the temporary file is removed and
-an existing target is left as it was.
+an existing target is left as it was. :func:`read_json` reads such a file back with one-line errors.
 """
 
 from __future__ import annotations
 
 import contextlib
+import json
 import os
 import secrets
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 TEMP_SUFFIX = ".tmp"
 
@@ -75,3 +77,19 @@ def atomic_path(path: str | os.PathLike[str]) -> Iterator[Path]:
         tmp.unlink(missing_ok=True)
         raise
     _fsync(target.parent, directory=True)
+
+
+def read_json(path: str | os.PathLike[str], what: str, *, error: type[Exception] = ValueError,
+              missing: str | None = None) -> Any:
+    """The JSON content of ``path``; a missing or unreadable file is one line of ``error`` naming ``what``.
+
+    ``missing`` replaces the message for a file that does not exist (e.g. to say how to make it).
+    """
+    name = os.fspath(path)
+    try:
+        with open(name, encoding="utf-8") as fh:
+            return json.load(fh)
+    except FileNotFoundError:
+        raise error(missing or f"{what} {name!r} does not exist") from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise error(f"{what} {name!r} is not readable JSON: {exc}") from None

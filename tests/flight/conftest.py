@@ -11,7 +11,7 @@ import pytest
 from windplan.cfd.shards import iter_samples
 from windplan.challenge import ChallengeWeights, flight_challenge
 from windplan.geometry import Box
-from windplan.planning import Plan, plan_flight
+from windplan.planning import Plan, Provenance, plan_flight
 
 REPO = Path(__file__).resolve().parents[2]
 CORRIDOR = Box((0.5, 0.5, 0.3), (3.5, 2.5, 2.6))  # conf/scenario/scenario1.yaml
@@ -42,8 +42,8 @@ def _plan(flow: Flow, start, goal) -> Plan:
     return plan_flight(flow.challenge(), flow.occupancy, start, goal, dx=flow.dx, origin=flow.origin,
                        corridor=CORRIDOR, clearance_m=0.1, v_max=0.5, a_max=1.0, poly4d_error_m=0.02,
                        weights=WEIGHTS.as_dict(),
-                       source={"scenario": "scenario1", "speed": 5.0, "wind_from_deg": 270.0, "source": "cfd",
-                               "informed_weights": WEIGHTS.as_dict()})
+                       provenance=Provenance(scenario="scenario1", speed=5.0, wind_from_deg=270.0, source="cfd",
+                                             challenge="paper", informed_weights=WEIGHTS))
 
 
 @pytest.fixture(scope="session")

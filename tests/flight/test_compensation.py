@@ -35,7 +35,7 @@ def plans(scenario1_flow):
 def test_the_compensated_command_flies_the_planned_path_closer(scenario1_flow, plans):
     plain, compensated = plans
     # the path hugs the tower at the clearance and the wind pushes it off: part of the command would cross it
-    assert 0 < compensated.source["wind_compensation"] <= 1.0 and plain.command is None
+    assert 0 < compensated.provenance.wind_compensation <= 1.0 and plain.command is None
     np.testing.assert_allclose(compensated.trajectory.position(np.linspace(0, 5, 50)),
                                plain.trajectory.position(np.linspace(0, 5, 50)))  # the same path to fly
     assert np.abs(compensated.command.position(np.linspace(0, 8, 80)) - plain.trajectory.position(
@@ -74,7 +74,7 @@ def test_the_command_stays_in_the_corridor_and_the_plan_file_keeps_it(tmp_path, 
     # a tight box leaves no room for the full compensation: it is faded out there, never outside
     tight = Box((0.55, 0.9, 0.7), (3.4, 2.1, 1.05))
     narrow = _plan(scenario1_flow, wind=10 * scenario1_flow.fields[:3], corridor=tight, poly4d_error_m=None)
-    assert narrow.source["wind_compensation"] < 1.0
+    assert narrow.provenance.wind_compensation < 1.0
     if narrow.command is not None:
         _, pos = narrow.command.sample(0.01)
         assert np.all(pos >= np.asarray(tight.lo) - tol) and np.all(pos <= np.asarray(tight.hi) + tol)

@@ -25,7 +25,7 @@ def plan_dir(tmp_path, scenario1_plan, short_plan):
     d.mkdir()
     scenario1_plan.save_json(d / "plan_cfd.json")
     naive = json.loads((d / "plan_cfd.json").read_text())
-    naive["source"]["source"] = "naive"
+    naive["provenance"]["source"] = "naive"
     (d / "plan_naive.json").write_text(json.dumps(naive))
     return d
 
@@ -59,8 +59,8 @@ def test_missing_corrupt_and_wrong_version_plans_are_refused(plan_dir, tmp_path)
     (tmp_path / "corrupt.json").write_text('{"format": "windplan.plan", "version": 1, "traj')
     _refused(tmp_path, [f"plan={tmp_path / 'corrupt.json'}", "backend=none"], "not readable JSON")
     plan = json.loads((plan_dir / "plan_cfd.json").read_text())
-    (tmp_path / "v2.json").write_text(json.dumps(dict(plan, version=2)))
-    _refused(tmp_path, [f"plan={tmp_path / 'v2.json'}", "backend=none"], "version 2")
+    (tmp_path / "v3.json").write_text(json.dumps(dict(plan, version=3)))
+    _refused(tmp_path, [f"plan={tmp_path / 'v3.json'}", "backend=none"], "version 3")
     del plan["trajectory"]["knots"]
     (tmp_path / "cut.json").write_text(json.dumps(plan))
     _refused(tmp_path, [f"plan={tmp_path / 'cut.json'}", "backend=none"], "lacks the field 'knots'")
@@ -87,7 +87,7 @@ def test_a_plan_leaving_the_geofence_or_meeting_another_wind_is_refused(plan_dir
     narrow = dict(plan, corridor={"lo": [0.5, 0.5, 0.3], "hi": [3.5, 1.8, 2.6]})
     (tmp_path / "plan_narrow.json").write_text(json.dumps(narrow))
     _refused(tmp_path, [f"plan={tmp_path / 'plan_narrow.json'}", "backend=none"], "leaves the geofence")
-    windy = dict(plan, source=dict(plan["source"], speed=3.0))
+    windy = dict(plan, provenance=dict(plan["provenance"], speed=3.0))
     (tmp_path / "plan_windy.json").write_text(json.dumps(windy))
     _refused(tmp_path, [f"plan={tmp_path / 'plan_windy.json'}", "backend=none"], "5.0 m/s from 270.0 deg.*3.0 m/s")
     _refused(tmp_path, [f"plan={plan_dir}", "backend=none", f"cfd_flow={tmp_path / 'no.h5'}"], "no CFD wind")

@@ -9,7 +9,7 @@ import pytest
 import shapely
 from pymavlink import mavwp
 
-from windplan.planning import PlanningError, plan_flight
+from windplan.planning import PlanningError, Provenance, plan_flight
 from windplan.planning.export import from_lonlat, qgc_plan_of, save_geojson, save_qgc_plan, save_wpl, to_lonlat
 
 CRS = "EPSG:32635"  # Helsinki's UTM zone
@@ -64,7 +64,7 @@ def plan():
     start = (ORIGIN[0] + 10.0, ORIGIN[1] + 60.0, 20.0)
     goal = (ORIGIN[0] + 150.0, ORIGIN[1] + 60.0, 30.0)
     return plan_flight(cost, occ, start, goal, dx=DX, origin=ORIGIN, clearance_m=2.0, v_max=5.0, a_max=2.0,
-                       poly4d_error_m=None, source={"scenario": "tower"})
+                       poly4d_error_m=None, provenance=Provenance(scenario="tower"))
 
 
 def _metres(lonlat: np.ndarray) -> np.ndarray:

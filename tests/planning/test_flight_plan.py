@@ -7,8 +7,10 @@ import pytest
 from windplan.geometry import Box
 from windplan.planning import (
     MAX_PIECES,
+    PLAN_VERSION,
     ClearanceChecker,
     PlanningError,
+    Provenance,
     evaluate_poly4d,
     find_path,
     fit_poly4d,
@@ -31,7 +33,7 @@ def tower_plan(tower_scene):
     start = origin + np.array([0.75, 4.1, 0.6])
     goal = origin + np.array([9.3, 3.9, 0.6])
     plan = plan_flight(cost, occ, start, goal, dx=dx, origin=tuple(origin), clearance_m=0.15, v_max=0.8, a_max=1.5,
-                       source={"scene": "tower"}, weights={"w0": 1.0})
+                       provenance=Provenance(scenario="tower"), weights={"w0": 1.0})
     return plan, cost, occ, dx, origin
 
 
@@ -156,12 +158,13 @@ def test_plan_costs_and_json_round_trip(tower_plan, tmp_path):
     path = tmp_path / "plan.json"
     plan.save_json(path)
     data = json.loads(path.read_text())
-    assert data["format"] == "windplan.plan" and data["version"] == 1
+    assert data["format"] == "windplan.plan" and data["version"] == PLAN_VERSION == 2
     back = load_plan(path)
     t = np.linspace(0, plan.trajectory.duration, 200)
     np.testing.assert_array_equal(back.trajectory.position(t), plan.trajectory.position(t))
     np.testing.assert_array_equal(back.cells, plan.cells)
-    assert back.costs == plan.costs and back.source == {"scene": "tower"} and back.weights == {"w0": 1.0}
+    assert back.costs == plan.costs and back.weights == {"w0": 1.0}
+    assert back.provenance == plan.provenance == Provenance(scenario="tower")
     assert len(back.poly4d) == len(plan.poly4d)
     np.testing.assert_array_equal(back.poly4d[0].x, plan.poly4d[0].x)
     csv_path = tmp_path / "plan.csv"
@@ -179,7 +182,7 @@ def test_bad_plan_files(tower_plan, tmp_path):
     with pytest.raises(PlanningError, match="not readable JSON"):
         load_plan(tmp_path / "junk.json")
     good = plan.to_dict()
-    for change, message in (({"format": "other"}, "not a windplan.plan"), ({"version": 2}, "version 2")):
+    for change, message in (({"format": "other"}, "not a windplan.plan"), ({"version": 3}, "version 3")):
         (tmp_path / "x.json").write_text(json.dumps({**good, **change}))
         with pytest.raises(PlanningError, match=message):
             load_plan(tmp_path / "x.json")

@@ -12,11 +12,12 @@ import pytest
 from hydra import compose, initialize_config_dir
 
 from windplan.geometry import Box, Scene
+from windplan.geometry.frame import TileFrame
+from windplan.geometry.scenario import build_scene
 from windplan.geometry.tiles import xy_to_lonlat
 from windplan.planning import ClearanceChecker, load_plan
 from windplan.tasks import city
 from windplan.tasks.plan import PlanTaskError, run
-from windplan.tasks.scenario import build_scene
 
 REPO = Path(__file__).resolve().parents[2]
 CONF_DIR = REPO / "conf"
@@ -57,13 +58,13 @@ def test_helsinki_plans_with_the_city_surrogate_by_default(tmp_path, tile, train
     out, cfg = _plan(tmp_path, f"checkpoint={trained_checkpoint}")
     rows = run(cfg)
     assert [r["source"] for r in rows] == ["surrogate", "naive"]
-    frame = city.TileFrame.of(tile)
+    frame = TileFrame.of(tile)
     checker = ClearanceChecker(tile.occupancy, tile.dx, tile.origin, cfg.scenario.clearance_m)
     for source in ("surrogate", "naive"):
         for suffix in (".json", ".csv", ".geojson", ".plan", ".waypoints"):
             assert (out / f"plan_{source}{suffix}").stat().st_size > 0
         plan = load_plan(out / f"plan_{source}.json")
-        assert plan.source["tile_centre_lonlat"] == pytest.approx(list(frame.centre_lonlat))
+        assert plan.provenance.tile_centre_lonlat == pytest.approx(frame.centre_lonlat)
         assert plan.limits["v_max"] == 5.0 and plan.poly4d == []
         # The default end points: 20 m inside the corridor's SW and NE corners at 20 m, on clear columns.
         assert np.abs(frame.to_local(plan.start) - [-80.0, -80.0, 20.0]).max() <= 2 * tile.dx
@@ -98,7 +99,7 @@ def test_default_end_points_take_the_nearest_clear_column():
 
 
 def test_lonlat_and_tile_local_end_points(tmp_path, tile):
-    frame = city.TileFrame.of(tile)
+    frame = TileFrame.of(tile)
     lon, lat = xy_to_lonlat(frame.centre_xy[0] - 60.0, frame.centre_xy[1] + 70.0, tile.crs)
     out, cfg = _plan(tmp_path, "source=naive", f"start_lonlat=[{lon},{lat},25.0]", "goal=[60.0,-70.0,30.0]")
     run(cfg)
@@ -108,7 +109,7 @@ def test_lonlat_and_tile_local_end_points(tmp_path, tile):
 
 
 def _far_but_in_the_extract(tile):
-    frame = city.TileFrame.of(tile)
+    frame = TileFrame.of(tile)
     x, y = frame.centre_xy[0] + 300.0, frame.centre_xy[1]
     ext = frame.data_extent_xy
     assert ext[0] <= x <= ext[2] and ext[1] <= y <= ext[3]
@@ -133,7 +134,7 @@ def _far_but_in_the_extract(tile):
     ],
 )
 def test_bad_city_end_points_are_refused_in_tile_local_terms(tile, given, message):
-    frame = city.TileFrame.of(tile)
+    frame = TileFrame.of(tile)
     spec = _compose([*SMALL, "paths.output_dir=unused"]).scenario
     box = city.corridor(spec, tile, frame)
     if given.get("goal_lonlat") == "FAR":  # inside the extract, 300 m east of the tile centre: outside the tile

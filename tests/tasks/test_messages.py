@@ -23,8 +23,10 @@ from matplotlib.figure import Figure
 from windplan.errors import plain, plural
 from windplan.planning import PlanningError
 from windplan.tasks.cli import TaskError, config_number, one_line, refusals
-from windplan.tasks.plan import PlanTaskError, cfd_flow
+from windplan.tasks.plan import PlanTaskError
 from windplan.tasks.plan import run as plan
+from windplan.tasks.scenario import scenario_option
+from windplan.tasks.winds import cfd_flow
 
 CONF_DIR = Path(__file__).resolve().parents[2] / "conf"
 COARSE = ["scenario.dx=0.25", "planner.poly4d_error_m=0.05"]
@@ -87,7 +89,8 @@ def test_the_cfd_hint_names_the_scenario_config_not_the_scene(tmp_path, two_box_
     HydraConfig.instance().set_config(cfg)  # what @hydra.main does before the task runs
     try:
         scene = Scene(two_box_occupancy, 4.0, name=cfg.scenario.name)
-        text = _refusal(PlanTaskError, lambda: cfd_flow(cfg, scene, 5.0, 270.0))
+        text = _refusal(PlanTaskError, lambda: cfd_flow(cfg.cfd_flow, scene, 5.0, 270.0,
+                                                             scenario_option=scenario_option(cfg)))
     finally:
         HydraConfig.instance().cfg = None
     assert "`python simulate.py scenario=helsinki speed=5 wind_from_deg=270`" in text
@@ -100,12 +103,17 @@ def test_fly_hints_at_the_scenario_config_the_plan_recorded(tmp_path):
     plan(_compose("plan", ["source=naive", *COARSE, f"paths.output_dir={tmp_path / 'plan'}",
                            f"cfd_flow={tmp_path / 'none.h5'}"]))
     saved = json.loads((tmp_path / "plan" / "plan_naive.json").read_text())
-    assert saved["source"]["scenario_option"] == "scenario1"
-    saved["source"].update(scenario="helsinki_centre", scenario_option="helsinki")
+    assert saved["provenance"]["scenario_option"] == "scenario1"
+    # plan.py records the default flow path of the scene, data/flows/<scene>.h5, which is also fly.py's fallback
+    flows = tmp_path / "data" / "flows"
+    saved["provenance"].update(scenario="helsinki_centre", scenario_option="helsinki",
+                               cfd_flow=str(flows / "helsinki_centre.h5"))
     (tmp_path / "plan_city.json").write_text(json.dumps(saved))
     text = _refusal(FlyTaskError, lambda: fly(_compose("fly", [f"plan={tmp_path / 'plan_city.json'}", "backend=none",
+                                                              f"paths.data_dir={tmp_path / 'data'}",
                                                               f"paths.output_dir={tmp_path / 'fly'}"])))
     assert "`python simulate.py scenario=helsinki`" in text and not (tmp_path / "fly").exists()
+    assert text.count("helsinki_centre.h5") == 1, text  # the one place looked at, named once
 
 
 def test_a_broken_checkpoint_is_one_clear_line_that_never_advises_unsafe_loading(tmp_path):

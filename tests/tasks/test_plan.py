@@ -11,9 +11,10 @@ from hydra import compose, initialize_config_dir
 from skimage.graph import MCP_Geometric
 
 from windplan.challenge import ChallengeWeights
+from windplan.challenge.spec import paper_field
 from windplan.conventions import cell_index
 from windplan.planning import ClearanceChecker, load_plan
-from windplan.tasks.plan import PlanTaskError, challenge_field, run
+from windplan.tasks.plan import PlanTaskError, run
 
 CONF_DIR = Path(__file__).resolve().parents[2] / "conf"
 COARSE = ["scenario.dx=0.25", "planner.poly4d_error_m=0.05"]
@@ -52,8 +53,8 @@ def test_naive_plan_writes_plan_files_and_figures(tmp_path):
     assert np.allclose(pos[0], [0.7, 2.0, 0.8]) and np.allclose(pos[-1], [3.3, 1.0, 0.8], atol=1e-6)
     assert plan.corridor is not None and plan.corridor.contains(pos).all()
     # fly.py scores every plan with the informed weights, even a naive one, and finds the wind it was judged on.
-    assert plan.weights["w1"] == 0 and plan.source["informed_weights"]["w1"] == 1.0
-    assert plan.source["cfd_flow"] == str((tmp_path / "none.h5").resolve())
+    assert plan.weights["w1"] == 0 and plan.provenance.informed_weights.w1 == 1.0
+    assert plan.provenance.cfd_flow == str((tmp_path / "none.h5").resolve())
     assert (tmp_path / "plan_naive.poly4d").stat().st_size == 132 * len(plan.poly4d) <= 4096
     from windplan.flight.crazyswarm import load_crazyswarm_csv
 
@@ -80,18 +81,18 @@ def test_the_vehicle_challenge_plans_on_its_own_field_and_judges_there(tmp_path,
                                  f"paths.output_dir={tmp_path / 'cfd'}", f"cfd_flow={coarse_flow}"]))
     assert rows[0]["regret"] == pytest.approx(0.0, abs=1e-12)  # the optimum of the vehicle field on the CFD wind
     plan = load_plan(tmp_path / "cfd" / "plan_cfd.json")
-    assert plan.source["challenge"] == "vehicle" and plan.source["vehicle"]["name"] == "crazyflie_brushless"
-    assert set(plan.weights) >= {"wind_change", "time_weight_m"} and plan.source["informed_weights"]["w1"] == 1.0
-    assert plan.command is not None and 0 < plan.source["wind_compensation"] <= 1  # commanded the compensated curve
+    assert plan.provenance.challenge == "vehicle" and plan.provenance.vehicle.name == "crazyflie_brushless"
+    assert set(plan.weights) >= {"wind_change", "time_weight_m"} and plan.provenance.informed_weights.w1 == 1.0
+    assert plan.command is not None and 0 < plan.provenance.wind_compensation <= 1  # commanded the compensated curve
     run(_compose("plan", ["challenge=vehicle", "challenge.compensate_wind=false", "source=cfd", *COARSE,
                           f"paths.output_dir={tmp_path / 'plain'}", f"cfd_flow={coarse_flow}"]))
     plain = load_plan(tmp_path / "plain" / "plan_cfd.json")
-    assert plain.command is None and "wind_compensation" not in plain.source
+    assert plain.command is None and plain.provenance.wind_compensation is None
     np.testing.assert_allclose(plain.waypoints, plan.waypoints)  # the same path, only the command differs
     naive = run(_compose("plan", ["challenge=vehicle", "source=naive", *COARSE, f"paths.output_dir={tmp_path / 'n'}",
                                   f"cfd_flow={coarse_flow}"]))
     naive_plan = load_plan(tmp_path / "n" / "plan_naive.json")
-    assert naive_plan.source["challenge"] == "paper" and naive_plan.weights["w1"] == 0  # the paper's flow-naive plan
+    assert naive_plan.provenance.challenge == "paper" and naive_plan.weights["w1"] == 0  # the paper's flow-naive plan
     assert naive[0]["cfd_optimal_cost"] == pytest.approx(rows[0]["cfd_optimal_cost"], rel=1e-12)
     assert naive[0]["cost_on_cfd"] >= rows[0]["cost_on_cfd"] - 1e-9
     paper = run(_compose("plan", ["challenge=paper", "challenge.w2=3", "source=cfd", *COARSE,
@@ -162,7 +163,7 @@ def test_plan_script_exits_non_zero_with_the_reason(tmp_path):
 
 
 def test_naive_plan_over_a_real_osm_tile(tmp_path):
-    from windplan.tasks.scenario import build_scene
+    from windplan.geometry.scenario import build_scene
 
     overrides = ["scenario=helsinki", "scenario.dx=8.0", "scenario.shape=[64,64,16]", "scenario.footprint=400.0"]
     scene = build_scene(_compose("plan", [*overrides, "paths.output_dir=unused"]).scenario)
@@ -177,7 +178,7 @@ def test_naive_plan_over_a_real_osm_tile(tmp_path):
     # The grid path is the optimum of the field the planner searched (the naive challenge with the
     # clearance cells made impassable), by scikit-image's independent Dijkstra between the end cells.
     searched = ClearanceChecker(scene.occupancy, scene.dx, scene.origin, 2.0).inflate(
-        challenge_field(None, scene, ChallengeWeights(**plan.weights)))
+        paper_field(None, scene, ChallengeWeights(**plan.weights)))
     s, g = (tuple(cell_index(p, scene.origin, scene.dx, scene.shape)) for p in (plan.start, plan.goal))
     cumulative, _ = MCP_Geometric(searched).find_costs(starts=[s], ends=[g])
     assert rows[0]["cost_own_field"] == pytest.approx(cumulative[g] * scene.dx, rel=1e-9)
@@ -195,4 +196,4 @@ def test_the_shipped_default_plans_with_the_surrogate_and_the_naive_baseline(tmp
         assert row["regret"] >= -1e-9 and row["cost_on_cfd"] >= row["cfd_optimal_cost"] - 1e-9
     for source in ("surrogate", "naive"):
         plan = load_plan(tmp_path / f"plan_{source}.json")
-        assert plan.source["source"] == source and 0 < len(plan.poly4d) <= 31
+        assert plan.provenance.source == source and 0 < len(plan.poly4d) <= 31

@@ -7,7 +7,7 @@ from hydra import compose, initialize_config_dir
 from PIL import Image
 
 from windplan.geometry import GeometryError
-from windplan.tasks.scenario import build_scene
+from windplan.geometry.scenario import build_scene
 from windplan.tasks.scene import run
 
 CONF_DIR = Path(__file__).resolve().parents[2] / "conf"

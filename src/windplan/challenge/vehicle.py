@@ -77,7 +77,7 @@ from scipy import ndimage
 from windplan.challenge.turbulence import ESCUDIER_CAP, eddy_time_scale, mixing_length
 from windplan.checks import check_number, check_vector
 from windplan.conventions import GRAVITY, cell_centres
-from windplan.files import atomic_path
+from windplan.files import atomic_path, read_json
 from windplan.geometry.sdf import signed_distance
 
 CALIBRATION_FORMAT = "windplan.vehicle-calibration"
@@ -151,9 +151,9 @@ class VehicleModel:
             object.__setattr__(self, name, _positive(owner, name, getattr(self, name), strict=False))
         object.__setattr__(self, "num_rotors", check_number(self.num_rotors, f"{owner} num_rotors", minimum=1,
                                                             integer=True))
-        for name in ("kp", "kd", "ki"):  # the position loop's bandwidth, per axis (x, y, z)
-            object.__setattr__(self, name, check_vector(getattr(self, name), f"{owner} {name}", minimum=0, strict=True,
-                                                        broadcast=True))
+        for name in ("kp", "kd", "ki"):
+            object.__setattr__(self, name, check_vector(getattr(self, name), f"{owner} {name} (the position loop's "
+                                                        f"bandwidth, x, y, z)", minimum=0, strict=True, broadcast=True))
         damping = np.asarray(self.kd) + self.drag_rate
         unstable = np.asarray(self.ki) >= np.asarray(self.kp) * damping
         if unstable.any():
@@ -314,13 +314,8 @@ def load_calibration(path: str | os.PathLike[str], vehicle: VehicleModel | None 
         A missing, unreadable or foreign file, another version, or another vehicle (one line).
     """
     name = os.fspath(path)
-    try:
-        with open(name, encoding="utf-8") as fh:
-            data = json.load(fh)
-    except FileNotFoundError:
-        raise ValueError(f"no vehicle calibration at {name!r}; run `python bench/flight_study.py calibrate`") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise ValueError(f"vehicle calibration {name!r} is not readable JSON: {exc}") from None
+    data = read_json(name, "vehicle calibration",
+                     missing=f"no vehicle calibration at {name!r}; run `python bench/flight_study.py calibrate`")
     if not isinstance(data, dict) or data.get("format") != CALIBRATION_FORMAT or data.get("version") != CALIBRATION_VERSION:
         raise ValueError(f"{name!r} is not a {CALIBRATION_FORMAT} version {CALIBRATION_VERSION} file")
     try:

@@ -20,6 +20,7 @@ from windplan.planning.crazyflie import (
 )
 from windplan.planning.errors import PlanningError
 from windplan.planning.plan import PLAN_FORMAT, PLAN_VERSION, Plan, load_plan, plan_flight
+from windplan.planning.provenance import Provenance
 from windplan.planning.safety import ClearanceChecker
 from windplan.planning.search import PathResult, check_endpoint, find_path, path_cost, polyline_cost
 from windplan.planning.shortcut import shortcut
@@ -37,6 +38,7 @@ __all__ = [
     "Plan",
     "PlanningError",
     "Poly4DPiece",
+    "Provenance",
     "Trajectory",
     "check_endpoint",
     "evaluate_poly4d",

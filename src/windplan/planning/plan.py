@@ -1,8 +1,10 @@
 """A complete plan (path, waypoints, trajectory, Crazyflie pieces) and its JSON / CSV files.
 
-The JSON plan is versioned: ``{"format": "windplan.plan", "version": 1, ...}``. It stores the
+The JSON plan is versioned: ``{"format": "windplan.plan", "version": 2, ...}``. It stores the
 trajectory exactly (the quintic B-spline's knots and coefficients) as well as samples, so a
-loaded plan evaluates identically without refitting.
+loaded plan evaluates identically without refitting, and its :class:`~windplan.planning.provenance.Provenance`
+record (schema-versioned of its own). Version 1 files (a free ``source`` dict instead of the
+record) still load when that dict says nothing the record cannot hold.
 """
 
 from __future__ import annotations
@@ -18,18 +20,21 @@ from scipy.interpolate import BSpline
 
 from windplan.challenge.vehicle import VehicleModel
 from windplan.errors import plain
-from windplan.files import atomic_path
+from windplan.files import atomic_path, read_json
 from windplan.geometry.scene import Box
 from windplan.planning.compensation import compensated_command
 from windplan.planning.crazyflie import PieceTrajectory, Poly4DPiece, fit_poly4d
 from windplan.planning.errors import PlanningError
+from windplan.planning.provenance import Provenance
 from windplan.planning.safety import ClearanceChecker
 from windplan.planning.search import PathResult, find_path, path_cost, polyline_cost
 from windplan.planning.shortcut import shortcut
 from windplan.planning.trajectory import Trajectory, fit_trajectory
 
 PLAN_FORMAT = "windplan.plan"
-PLAN_VERSION = 1
+PLAN_VERSION = 2
+#: Plan format versions :func:`load_plan` reads (1: before the typed provenance record).
+READABLE_VERSIONS = (1, 2)
 
 
 @dataclass(frozen=True)
@@ -56,9 +61,11 @@ class Plan:
     poly4d
         Crazyflie pieces of the command, or an empty list.
     weights
-        Challenge weights used to build the cost (plain dict), or None.
-    source
-        Provenance: scene, wind case, model checkpoint... (JSON-serialisable).
+        The weights of the cost (plain dict): the paper's challenge weights, or the vehicle-aware
+        challenge's coefficients (``provenance.challenge`` says which), or None.
+    provenance
+        Where the plan came from and how to fly and score it: scene, source, wind case, scoring
+        weights, CFD wind, checkpoint, vehicle, tile frame (:class:`~windplan.planning.provenance.Provenance`).
     limits
         ``v_max`` [m/s], ``a_max`` [m/s^2], ``clearance_m`` [m] and similar settings.
     command
@@ -78,7 +85,7 @@ class Plan:
     costs: dict[str, float]
     poly4d: list[Poly4DPiece] = field(default_factory=list)
     weights: dict[str, float] | None = None
-    source: dict[str, Any] = field(default_factory=dict)
+    provenance: Provenance = field(default_factory=Provenance)
     limits: dict[str, float] = field(default_factory=dict)
     command: Trajectory | None = None
 
@@ -103,7 +110,7 @@ class Plan:
         return {
             "format": PLAN_FORMAT,
             "version": PLAN_VERSION,
-            "source": self.source,
+            "provenance": self.provenance.to_dict(),
             "weights": self.weights,
             "limits": self.limits,
             "grid": {"dx": self.dx, "origin": self.origin.tolist(), "shape": list(self.shape)},
@@ -159,27 +166,26 @@ def _spline_from(spec: dict[str, Any], points: Any) -> Trajectory:
 
 
 def load_plan(path: str | os.PathLike[str]) -> Plan:
-    """Read a JSON plan written by :meth:`Plan.save_json`.
+    """Read a JSON plan written by :meth:`Plan.save_json` (this version or a version-1 file).
 
     Raises
     ------
     PlanningError
-        When the file is missing, not JSON, not a ``windplan.plan``, of another version, or
-        lacks a field (the message names it).
+        When the file is missing, not JSON, not a ``windplan.plan``, of a version this windplan
+        does not read, lacks a field or holds a provenance record that cannot be read (one line
+        naming it).
     """
     name = os.fspath(path)
-    try:
-        with open(name, encoding="utf-8") as fh:
-            data = json.load(fh)
-    except FileNotFoundError:
-        raise PlanningError(f"plan file {name!r} does not exist") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise PlanningError(f"plan file {name!r} is not readable JSON: {exc}") from None
+    data = read_json(name, "plan file", error=PlanningError)
     if not isinstance(data, dict) or data.get("format") != PLAN_FORMAT:
         raise PlanningError(f"{name!r} is not a {PLAN_FORMAT} file (format = {data.get('format') if isinstance(data, dict) else None!r})")
-    if data.get("version") != PLAN_VERSION:
-        raise PlanningError(f"{name!r} is plan format version {data.get('version')!r}; this windplan reads version {PLAN_VERSION}")
+    version = data.get("version")
+    if version not in READABLE_VERSIONS:
+        raise PlanningError(f"{name!r} is plan format version {version!r}; this windplan reads versions "
+                            f"{', '.join(map(str, READABLE_VERSIONS))}")
     try:
+        provenance = (Provenance.from_legacy(data["source"], f"plan file {name!r}") if version == 1
+                      else Provenance.from_dict(data["provenance"], f"plan file {name!r}"))
         traj = _spline_from(data["trajectory"], data["waypoints"])
         command = data.get("command")  # absent from plans written before wind compensation existed
         command = None if command is None else _spline_from(command, command["points"])
@@ -208,10 +214,12 @@ def load_plan(path: str | os.PathLike[str]) -> Plan:
             costs={k: float(v) for k, v in data["costs"].items()},
             poly4d=pieces,
             weights=data["weights"],
-            source=data["source"],
+            provenance=provenance,
             limits=data["limits"],
             command=command,
         )
+    except PlanningError:
+        raise
     except KeyError as exc:
         raise PlanningError(f"plan file {name!r} lacks the field {exc.args[0]!r}") from None
     except (TypeError, ValueError) as exc:
@@ -233,7 +241,7 @@ def plan_flight(
     shortcut_tol: float = 0.05,
     poly4d_error_m: float | None = 0.02,
     weights: dict[str, float] | None = None,
-    source: dict[str, Any] | None = None,
+    provenance: Provenance | None = None,
     variation: np.ndarray | None = None,
     wind: np.ndarray | None = None,
     vehicle: VehicleModel | None = None,
@@ -263,8 +271,8 @@ def plan_flight(
         Largest relative cost increase allowed by shortcutting.
     poly4d_error_m
         Tolerance [m] of the Crazyflie pieces; None skips fitting them.
-    weights, source
-        Provenance stored in the plan.
+    weights, provenance
+        The cost's weights and the plan's provenance, stored in the plan.
     variation
         Optional per-edge term ``(m, nx, ny, nz)`` of the cost: a step ``u -> v`` costs
         ``|V(v) - V(u)|`` more (:func:`~windplan.planning.search.find_path`). The search,
@@ -272,7 +280,7 @@ def plan_flight(
     wind, vehicle
         The predicted wind ``(3, nx, ny, nz)`` [m/s] on the grid and the vehicle model: the plan
         then carries a wind-compensated ``command`` (:mod:`windplan.planning.compensation`) and
-        its Poly4D pieces are the command's; ``source["wind_compensation"]`` is the mean weight of
+        its Poly4D pieces are the command's; ``provenance.wind_compensation`` is the mean weight of
         the compensation over the flight (1, less where it fades out near the corridor's faces or
         the clearance; 0 when no compensation is safe and the plan has no command).
 
@@ -302,13 +310,13 @@ def plan_flight(
         "search_seconds": res.seconds,
     }
     command = None
-    provenance = dict(source or {})
+    record = provenance or Provenance()
     if wind is not None:
         if vehicle is None:
             raise PlanningError("wind compensation needs the vehicle model (vehicle=...)")
         command, share = compensated_command(traj, wind, dx=dx, origin=np.asarray(origin, float), vehicle=vehicle,
                                              checker=checker, corridor=corridor)
-        provenance["wind_compensation"] = share
+        record = record.with_(wind_compensation=share)
     flown = traj if command is None else command
     pieces = fit_poly4d(flown, max_error_m=poly4d_error_m)[0] if poly4d_error_m is not None else []
     return Plan(
@@ -324,7 +332,7 @@ def plan_flight(
         costs=costs,
         poly4d=pieces,
         weights=weights,
-        source=provenance,
+        provenance=record,
         command=command,
         limits={"v_max": float(v_max), "a_max": float(a_max), "clearance_m": float(clearance_m), "shortcut_tol": float(shortcut_tol)},
     )

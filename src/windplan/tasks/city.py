@@ -1,11 +1,11 @@
-"""City planning for ``plan.py``: the tile-local frame, the default corridor, start and goal, and map exports.
+"""City planning for ``plan.py``: the default corridor, start and goal of a map tile, and map exports.
 
-A city scene (a ``kind: osm`` scenario) lives in its file's UTM metres. Users meet it in
-**tile-local metres** instead: x east and y north of the tile centre, z above the ground,
-the frame of the figures and of ``start`` / ``goal`` / ``corridor`` in city scenario
-configs; or as ``start_lonlat`` / ``goal_lonlat`` = ``[lon, lat, alt]`` (WGS 84 degrees,
-altitude above the ground). The planner itself works in the scene's UTM metres, so plans,
-flows and fly.py need no conversion; the map exports turn them into lon / lat.
+A city scene (a ``kind: osm`` scenario) lives in its file's UTM metres; users meet it in
+**tile-local metres** (:class:`~windplan.geometry.frame.TileFrame`: x east and y north of the
+tile centre, z above the ground), the frame of ``start`` / ``goal`` / ``corridor`` in city
+scenario configs, or as ``start_lonlat`` / ``goal_lonlat`` = ``[lon, lat, alt]`` (WGS 84
+degrees, altitude above the ground). The planner itself works in the scene's UTM metres, so
+plans, flows and fly.py need no conversion; the map exports turn them into lon / lat.
 
 Defaults (each from the scenario's ``auto`` block, the reasons are in the scenario configs):
 
@@ -23,7 +23,6 @@ from __future__ import annotations
 import logging
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -32,6 +31,7 @@ import numpy as np
 from windplan.checks import check_vector
 from windplan.conventions import cell_centre
 from windplan.geometry import Box, GeometryError, Scene
+from windplan.geometry.frame import TileFrame
 from windplan.geometry.tiles import lonlat_to_xy, xy_to_lonlat
 from windplan.tasks.cli import TaskError
 
@@ -40,80 +40,6 @@ log = logging.getLogger(__name__)
 
 class CityRequestError(TaskError):
     """A city start, goal or corridor that cannot be served (the message says why, in tile-local terms)."""
-
-
-def is_city(spec: Mapping[str, Any]) -> bool:
-    """Whether a scenario config describes a map tile (planned in tile-local metres)."""
-    return spec.get("kind") == "osm"
-
-
-@dataclass(frozen=True)
-class TileFrame:
-    """The tile-local frame of a map tile: origin at the tile centre on the ground, x east, y north [m].
-
-    Attributes
-    ----------
-    crs
-        The tile's projected CRS (UTM), e.g. ``"EPSG:32635"``.
-    centre_xy
-        The tile centre in ``crs`` [m]: the local origin.
-    centre_lonlat
-        The same point in WGS 84 [deg].
-    half_extent
-        Half the domain's size along x, y [m] and its height [m].
-    data_extent_xy
-        ``(xmin, ymin, xmax, ymax)`` [m, ``crs``] that the OSM file covers, or None.
-    file
-        The OSM file, for messages.
-    """
-
-    crs: str
-    centre_xy: tuple[float, float]
-    centre_lonlat: tuple[float, float]
-    half_extent: tuple[float, float, float]
-    data_extent_xy: tuple[float, float, float, float] | None
-    file: str | None
-
-    @classmethod
-    def of(cls, scene: Scene) -> TileFrame:
-        """The frame of a world-frame tile scene from :func:`windplan.geometry.tiles.cut_tile`."""
-        src = scene.source
-        if scene.crs is None or "centre_xy" not in src:
-            raise CityRequestError(f"scene {scene.name} is not a map tile (no CRS or tile centre)")
-        ex, ey, ez = scene.extent
-        extent = src.get("data_extent_xy")
-        return cls(crs=scene.crs, centre_xy=(float(src["centre_xy"][0]), float(src["centre_xy"][1])),
-                   centre_lonlat=(float(src["centre_lonlat"][0]), float(src["centre_lonlat"][1])),
-                   half_extent=(ex / 2, ey / 2, ez), data_extent_xy=None if extent is None else tuple(extent),
-                   file=src.get("file"))
-
-    def to_world(self, local: Sequence[float] | np.ndarray) -> np.ndarray:
-        """Tile-local ``(..., 3)`` [m] to the scene's CRS metres (z unchanged)."""
-        p = np.array(local, dtype=float)
-        p[..., 0] += self.centre_xy[0]
-        p[..., 1] += self.centre_xy[1]
-        return p
-
-    def to_local(self, world: Sequence[float] | np.ndarray) -> np.ndarray:
-        """The scene's CRS metres ``(..., 3)`` to tile-local [m]."""
-        p = np.array(world, dtype=float)
-        p[..., 0] -= self.centre_xy[0]
-        p[..., 1] -= self.centre_xy[1]
-        return p
-
-    def label(self) -> str:
-        """Where the tile is, for figure titles and logs."""
-        lon, lat = self.centre_lonlat
-        return (f"tile centre {abs(lat):.5f}°{'N' if lat >= 0 else 'S'} {abs(lon):.5f}°{'E' if lon >= 0 else 'W'} "
-                f"({self.crs} {self.centre_xy[0]:.0f}, {self.centre_xy[1]:.0f})")
-
-    def as_dict(self) -> dict[str, Any]:
-        return {"crs": self.crs, "tile_centre_xy": list(self.centre_xy), "tile_centre_lonlat": list(self.centre_lonlat),
-                "local_frame": "x east, y north of the tile centre [m], z above the ground [m]"}
-
-    def describe_tile(self) -> str:
-        hx, hy, hz = self.half_extent
-        return f"the tile spans x in [{-hx:g}, {hx:g}], y in [{-hy:g}, {hy:g}], z in [0, {hz:g}] m around its {self.label()}"
 
 
 def _fmt(p: Sequence[float]) -> str:
@@ -273,10 +199,11 @@ def export_maps(out: Path, scene: Scene, box: Box | None, plans: Sequence[tuple[
         fence = [(box.lo[0], box.lo[1]), (box.hi[0], box.lo[1]), (box.hi[0], box.hi[1]), (box.lo[0], box.hi[1])]
     written = []
     for source, plan in plans:
-        src = plan.source
-        props = {"source": source, "scenario": src.get("scenario", scene.name), "wind_speed_m_s": src.get("speed"),
-                 "wind_from_deg": src.get("wind_from_deg"), "checkpoint": src.get("checkpoint"),
-                 "tile_centre_lonlat": src.get("tile_centre_lonlat"), "clearance_m": plan.limits.get("clearance_m")}
+        src = plan.provenance
+        props = {"source": source, "scenario": src.scenario or scene.name, "wind_speed_m_s": src.speed,
+                 "wind_from_deg": src.wind_from_deg, "checkpoint": src.checkpoint,
+                 "tile_centre_lonlat": None if src.tile_centre_lonlat is None else list(src.tile_centre_lonlat),
+                 "clearance_m": plan.limits.get("clearance_m")}
         written.append(save_geojson(plan, out / f"plan_{source}.geojson", scene.crs, ground_altitude_m=ground,
                                     properties=props))
         mission = {"ground_altitude_m": 0.0 if ground is None else ground, "land": bool(export.get("land", False))}

@@ -25,13 +25,13 @@ from typing import Any
 import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
+from windplan.cfd.flows import read_flow
 from windplan.challenge import ChallengeWeights, flight_challenge
 from windplan.errors import plural
 from windplan.flight import FlightBackend, FlightError, FlightLog, Geofence
 from windplan.flight.score import score_flight, summarise
 from windplan.planning import Plan, PlanningError, load_plan
 from windplan.tasks.cli import TaskError, config_number
-from windplan.tasks.scenario import read_flow
 
 log = logging.getLogger(__name__)
 
@@ -67,39 +67,43 @@ def plan_files(spec: Any) -> list[Path]:
     return [path]
 
 
-def load_plans(files: list[Path]) -> dict[str, Plan]:
-    """Plans by label (their planning source, else the file name); all from one scene and grid."""
+def load_plans(files: list[Path]) -> tuple[dict[str, Plan], dict[str, Path]]:
+    """Plans by label (their planning source, else the file name) and the file of each; all from one scene and grid."""
     plans: dict[str, Plan] = {}
+    where: dict[str, Path] = {}
     for f in files:
         try:
             plan = load_plan(f)
         except PlanningError as exc:
             raise FlyTaskError(str(exc)) from None
-        plan.source.setdefault("plan_file", str(f))
-        label = str(plan.source.get("source") or f.stem)
-        plans[label if label not in plans else f.stem] = plan
+        label = str(plan.provenance.source or f.stem)
+        label = label if label not in plans else f.stem
+        plans[label], where[label] = plan, f
     first = next(iter(plans.values()))
     for label, plan in plans.items():
         if (plan.shape != first.shape or plan.dx != first.dx or not np.allclose(plan.origin, first.origin)
-                or plan.source.get("scenario") != first.source.get("scenario")):
+                or plan.provenance.scenario != first.provenance.scenario):
             raise FlyTaskError(f"the plans are not of one scene and grid ({label} differs); fly them separately")
-    return plans
+    return plans, where
 
 
 def read_wind(cfg_path: Any, plan: Plan, data_dir: str | os.PathLike[str]) -> Wind:
     """The CFD wind for the plans: ``cfd_flow`` if given, else the plan's own record, else ``data/flows/<scenario>.h5``."""
-    scenario = plan.source.get("scenario")
-    candidates = [cfg_path] if cfg_path is not None else [plan.source.get("cfd_flow"),
-                                                             Path(data_dir) / "flows" / f"{scenario}.h5"]
-    path = next((Path(str(c)) for c in candidates if c is not None and Path(str(c)).exists()), None)
+    record = plan.provenance
+    given = [cfg_path] if cfg_path is not None else [record.cfd_flow, Path(data_dir) / "flows" / f"{record.scenario}.h5"]
+    seen: dict[Path, Path] = {}  # each place once: a plan of a shipped scene records the fallback itself
+    for c in given:
+        if c is not None:
+            seen.setdefault(Path(str(c)).resolve(), Path(str(c)))
+    candidates = list(seen.values())
+    path = next((c for c in candidates if c.exists()), None)
     if path is None:
-        option = plan.source.get("scenario_option") or scenario
-        raise FlyTaskError(f"no CFD wind for scene {scenario!r} (looked at {[str(c) for c in candidates if c]}); "
+        option = record.scenario_option or record.scenario
+        raise FlyTaskError(f"no CFD wind for scene {record.scenario!r} (looked at {', '.join(map(str, candidates))}); "
                            f"compute one with `python simulate.py scenario={option}` and pass cfd_flow=<run dir>/flow.h5")
-    speed, direction = plan.source.get("speed"), plan.source.get("wind_from_deg")
     try:
         sample = read_flow(path, against="the plans", grid=plan.shape, dx=plan.dx, origin=plan.origin.tolist(),
-                           speed=speed, wind_from_deg=direction)
+                           speed=record.speed, wind_from_deg=record.wind_from_deg)
     except ValueError as exc:
         raise FlyTaskError(str(exc)) from exc
     a = sample.attrs
@@ -108,13 +112,18 @@ def read_wind(cfg_path: Any, plan: Plan, data_dir: str | os.PathLike[str]) -> Wi
 
 
 def scoring_weights(plans: dict[str, Plan]) -> ChallengeWeights:
-    """The informed weights: recorded by plan.py in each plan, else those of an informed (non-naive) plan."""
+    """The informed weights: recorded by plan.py in each plan's provenance, else the weights of an informed plan
+    on the paper's challenge (a plan of the vehicle-aware challenge holds its coefficients, not weights)."""
     for plan in plans.values():
-        if plan.source.get("informed_weights"):
-            return ChallengeWeights(**plan.source["informed_weights"])
+        if plan.provenance.informed_weights is not None:
+            return plan.provenance.informed_weights
     for plan in plans.values():
-        if plan.source.get("source") != "naive" and plan.weights:
-            return ChallengeWeights(**plan.weights)
+        record = plan.provenance
+        if record.source != "naive" and record.challenge in (None, "paper") and plan.weights:
+            try:
+                return ChallengeWeights(**plan.weights)
+            except (TypeError, ValueError):
+                continue
     raise FlyTaskError("the plans do not record the informed challenge weights to score with; re-plan with plan.py")
 
 
@@ -156,13 +165,13 @@ def backend_options(spec: DictConfig) -> dict[str, Any]:
 
 
 def fly_all(backend: FlightBackend, plans: dict[str, Plan], trials: int, seed: int, out: Path,
-            workers: int = 1) -> dict[str, list[FlightLog]]:
+            workers: int = 1, files: dict[str, Path] | None = None) -> dict[str, list[FlightLog]]:
     """Fly every plan ``trials`` times; each log is saved (``flight_<label>_<trial>.npz`` and ``.csv``) when it lands."""
     jobs = [(label, trial) for label in plans for trial in range(trials)]
     logs: dict[str, list[FlightLog]] = {label: [] for label in plans}
 
     def keep(label: str, trial: int, flight: FlightLog) -> None:
-        flight.meta.update(plan_label=label, plan_file=str(plans[label].source.get("plan_file", "")))
+        flight.meta.update(plan_label=label, plan_file=str((files or {}).get(label, "")))
         flight.save(out / f"flight_{label}_{trial}.npz")
         flight.save_csv(out / f"flight_{label}_{trial}.csv")
         logs[label].append(flight)
@@ -219,8 +228,7 @@ def _count(value: Any, key: str) -> int:
 def run(cfg: DictConfig) -> dict[str, Any]:
     """Check, fly, score and write logs, ``metrics.json``, ``metrics.txt`` and the figures into the run directory."""
     trials, workers = _count(cfg.trials, "trials"), _count(cfg.workers, "workers")
-    files = plan_files(cfg.plan)
-    plans = load_plans(files)
+    plans, files = load_plans(plan_files(cfg.plan))
     first = next(iter(plans.values()))
     wind = read_wind(cfg.cfd_flow, first, cfg.paths.data_dir)
     weights = scoring_weights(plans)
@@ -236,7 +244,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     out.mkdir(parents=True, exist_ok=True)
     if getattr(backend, "dry_run", False):
         return dry_run(backend, plans, out)
-    logs = fly_all(backend, plans, trials, int(cfg.seed), out, workers)
+    logs = fly_all(backend, plans, trials, int(cfg.seed), out, workers, files)
     # A flight stopped by a fail-safe before its trajectory started has no samples to score.
     scored = {label: [f for f in flights if len(f) >= 2] for label, flights in logs.items()}
     for label, flights in logs.items():
@@ -250,8 +258,8 @@ def run(cfg: DictConfig) -> dict[str, Any]:
                  for label, flights in scored.items()}
     summary = {label: summarise(scores) for label, scores in per_trial.items()}
     metrics = {"backend": dict(backend_options(cfg.backend), name=backend.name), "trials": trials, "seed": int(cfg.seed), "cfd_flow": str(wind.path),
-               "scenario": first.source.get("scenario"), "scoring_weights": weights.as_dict(),
-               "plans": {label: str(p.source.get("plan_file")) for label, p in plans.items()},
+               "scenario": first.provenance.scenario, "scoring_weights": weights.as_dict(),
+               "plans": {label: str(f) for label, f in files.items()},
                "summary": summary, "per_trial": per_trial}
     (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
     table = format_metrics(summary)
@@ -261,6 +269,6 @@ def run(cfg: DictConfig) -> dict[str, Any]:
 
     plot_flights(challenge, wind.occupancy, wind.dx, wind.origin,
                  {label: (plans[label], scored[label]) for label in scored}, out,
-                 title=f"{first.source.get('scenario', '')} ({backend.name}, {plural(trials, 'trial')}): ")
+                 title=f"{first.provenance.scenario or ''} ({backend.name}, {plural(trials, 'trial')}): ")
     log.info("flights written to %s", out)
     return metrics

@@ -13,7 +13,7 @@ from omegaconf import DictConfig, OmegaConf
 from windplan.geometry import GeometryError
 from windplan.geometry.figures import plot_heightmap, plot_scene_3d
 from windplan.geometry.rotation import flow_angle_deg
-from windplan.tasks.scenario import build_scene, corridor_of, osm_load_options
+from windplan.geometry.scenario import build_scene, corridor_of, osm_load_options
 
 log = logging.getLogger(__name__)
 

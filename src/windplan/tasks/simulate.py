@@ -20,7 +20,7 @@ from windplan.cfd.schedule import Schedule, flow_through_steps
 from windplan.cfd.shards import write_shard
 from windplan.cfd.solver import Solver
 from windplan.geometry import Scene
-from windplan.tasks.scenario import build_scene, osm_load_options
+from windplan.geometry.scenario import build_scene, osm_load_options
 
 log = logging.getLogger(__name__)
 

@@ -167,4 +167,4 @@ def flight_meta(options: CflibOptions, plan: Plan, pre: Preflight, trial: int, s
             "mocap": {"type": options.mocap_type, "hostname": options.mocap_hostname, "rigid_body": options.rigid_body},
             "geofence": {"lo": list(pre.fence.box.lo), "hi": list(pre.fence.box.hi),
                          "margin_m": options.geofence_margin_m},
-            "plan_source": dict(plan.source), "completed": False, "interrupted": False, "failsafe": None}
+            "plan_source": plan.provenance.to_dict(), "completed": False, "interrupted": False, "failsafe": None}

@@ -1,0 +1,153 @@
+"""The selected challenge and the one rule for what each planning source plans on under it.
+
+A :class:`ChallengeSpec` is what ``challenge=paper`` or ``challenge=vehicle`` asks for: the
+paper's informed weights (Eq. 1) and, for the vehicle-aware challenge, the vehicle's calibration
+and whether its plans command the wind-compensated curve. :meth:`ChallengeSpec.source_cost`
+decides, once for every caller (``plan.py``, the flight study, the regret bench), what a source
+plans on:
+
+* a source without wind (the flow-naive plan, ``flow`` None) plans on the paper's challenge
+  with the flow-naive weights (:meth:`~windplan.challenge.ChallengeWeights.flow_naive`) under
+  either challenge;
+* under ``paper`` a source with wind plans on the paper's challenge of its wind with the
+  informed weights;
+* under ``vehicle`` it plans on the vehicle-aware challenge of its wind
+  (:func:`~windplan.challenge.vehicle.vehicle_challenge`, a cell cost and a per-edge term) and,
+  when ``compensate_wind``, commands the wind-compensated curve.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from windplan.challenge.metric import flight_challenge
+from windplan.challenge.vehicle import (
+    Calibration,
+    VehicleModel,
+    check_challenge_name,
+    load_calibration,
+    vehicle_challenge,
+)
+from windplan.challenge.weights import ChallengeWeights
+from windplan.geometry.scene import Scene
+
+
+def paper_field(flow: np.ndarray | None, scene: Scene, weights: ChallengeWeights) -> np.ndarray:
+    """The paper's challenge ``(nx, ny, nz)`` of ``flow`` ``(4, nx, ny, nz)`` on the scene; None is still air."""
+    if flow is None:
+        flow = np.zeros((4, *scene.shape), dtype=np.float32)
+    return flight_challenge(flow[:3], flow[3], scene.occupancy, scene.dx, weights)
+
+
+@dataclass(frozen=True)
+class SourceCost:
+    """What one planning source plans on under a :class:`ChallengeSpec`.
+
+    Attributes
+    ----------
+    source
+        The source's label (``surrogate``, ``cfd``, ``naive``, or a study plan's label).
+    challenge
+        The challenge of ``cost``: ``"paper"`` or ``"vehicle"``.
+    flow
+        The source's wind ``(4, nx, ny, nz)`` (u, v, w [m/s], k [m^2/s^2]), None without wind.
+    cost
+        Cell cost ``(nx, ny, nz)``, ``+inf`` in buildings.
+    variation
+        Per-edge term ``(3, nx, ny, nz)`` [m s] of the vehicle-aware challenge, else None.
+    weights
+        What the plan records as its weights: the paper's weights, or the vehicle's coefficients.
+    paper
+        The paper's challenge of this source (the no-fly map and the figures use it under either challenge).
+    compensation
+        :func:`~windplan.planning.plan_flight`'s wind-compensation arguments (``wind``, ``vehicle``), or empty.
+    """
+
+    source: str
+    challenge: str
+    flow: np.ndarray | None
+    cost: np.ndarray
+    variation: np.ndarray | None
+    weights: dict[str, float]
+    paper: np.ndarray
+    compensation: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class ChallengeSpec:
+    """The selected challenge: ``name``, the paper's informed weights, and for ``vehicle`` the calibration."""
+
+    name: str
+    informed: ChallengeWeights
+    calibration: Calibration | None = None
+    compensate_wind: bool = False  # vehicle plans command the wind-compensated curve (planning.compensation)
+
+    def __post_init__(self) -> None:
+        check_challenge_name(self.name)
+        if self.name == "vehicle" and self.calibration is None:
+            raise ValueError("the vehicle-aware challenge needs the vehicle's calibration")
+
+    @classmethod
+    def from_config(cls, challenge: Mapping[str, Any], vehicle: Mapping[str, Any] | None = None) -> ChallengeSpec:
+        """From a ``conf/challenge`` entry (and for ``vehicle`` a ``conf/vehicle`` one) as plain dicts.
+
+        Raises
+        ------
+        ValueError
+            A bad name, weight, switch, vehicle or calibration (one line naming it).
+        """
+        spec = dict(challenge)
+        name = check_challenge_name(spec.pop("name", "paper"))
+        spec.pop("no_fly_quantile", None)
+        compensate = spec.pop("compensate_wind", False)
+        if type(compensate) is not bool:  # a YAML true/false, not 1 or "yes"
+            raise ValueError(f"challenge.compensate_wind must be true or false, got {compensate!r}")
+        paper = spec.pop("paper", None) if name == "vehicle" else spec
+        try:
+            informed = ChallengeWeights(**paper)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"bad challenge weights {paper}: {exc}") from None
+        if name == "paper":
+            return cls(name, informed)
+        try:
+            model = VehicleModel.from_dict(dict(vehicle or {}))
+            calibration = load_calibration(spec["calibration"], model)
+            coefficients = calibration.coefficients.with_(**spec.get("coefficients", {}))
+        except TypeError as exc:
+            raise ValueError(str(exc)) from None
+        return cls(name, informed, Calibration(model, coefficients, calibration.provenance), compensate)
+
+    def paper_weights(self, flow: np.ndarray | None) -> ChallengeWeights:
+        """The paper's weights of a source: the informed ones with wind, the flow-naive ones without."""
+        return self.informed if flow is not None else self.informed.flow_naive()
+
+    def compensation(self, flow: np.ndarray | None) -> dict[str, Any]:
+        """``plan_flight``'s wind-compensation arguments for a plan on ``flow`` (none without wind or when off)."""
+        if not self.compensate_wind or flow is None or self.calibration is None:
+            return {}
+        return {"wind": flow[:3], "vehicle": self.calibration.vehicle}
+
+    def field(self, flow: np.ndarray | None, scene: Scene, speed: float) -> tuple[np.ndarray, np.ndarray | None]:
+        """Cell cost and per-edge variation (None for the paper's) of the selected challenge on ``flow``
+        (None: the flow-naive plan's), for plans at ``speed`` [m/s] (the planner's ``v_max``)."""
+        if self.name == "paper" or flow is None:
+            return paper_field(flow, scene, self.paper_weights(flow)), None
+        assert self.calibration is not None
+        vc = vehicle_challenge(flow[:3], flow[3], scene.occupancy, scene.dx, self.calibration.vehicle,
+                               self.calibration.coefficients, speed)
+        return vc.cost, vc.variation
+
+    def source_cost(self, source: str, flow: np.ndarray | None, scene: Scene, speed: float) -> SourceCost:
+        """What ``source`` with the wind ``flow`` (None: none) plans on, by the rule of the module docstring."""
+        weights = self.paper_weights(flow)
+        paper = paper_field(flow, scene, weights)
+        if self.name == "paper" or flow is None:
+            return SourceCost(source, "paper", flow, paper, None, weights.as_dict(), paper)
+        cost, variation = self.field(flow, scene, speed)
+        assert self.calibration is not None
+        return SourceCost(source, "vehicle", flow, cost, variation, self.calibration.coefficients.as_dict(), paper,
+                          self.compensation(flow))
