@@ -4,7 +4,8 @@ plan -> flight -> scores.
 Synthetic shards on the planning grid of scenario 1 (40 x 24 x 24 at 0.125 m) train a tiny
 surrogate for one epoch (train.py's task); plan.py's task plans scenario 1 with that
 checkpoint and judges the plan on the shipped CFD wind; fly.py's task flies it with the
-null backend and scores it on the same wind.
+null backend (perfect tracking, the reference) and with the compiled simulator through that wind
+(gusts, common seeds), and scores the flights on the same wind.
 """
 
 from __future__ import annotations
@@ -67,3 +68,16 @@ def test_shards_to_training_to_plan_to_flight_to_scores(tmp_path):
     # along the flown path matches the plan's own along its trajectory (different sampling only: 0.06 % here).
     assert summary["accumulated_challenge"] == pytest.approx(row["trajectory_cost_on_cfd"], rel=0.01)
     assert summary["duration_s"] == pytest.approx(row["flight_time_s"], abs=1e-9)
+
+    sim_dir = tmp_path / "sim"
+    flown = fly(_compose("fly", [f"plan={plan_dir}", "backend=sim", "backend.engine=compiled", "trials=2",
+                                 f"paths.output_dir={sim_dir}"]))
+    summary = flown["summary"]["surrogate"]
+    assert summary["completed"] == 2 and summary["trials"] == 2
+    # The wind displaces the vehicle (a perfect tracker's 0 is not a simulated flight's), but both flights end
+    # without a fail-safe and on average keep within the margin the geofence allows around the corridor (0.3 m):
+    # a simulator that lost the plan would not.
+    margin = _compose("fly", []).geofence_margin_m
+    assert 0.0 < summary["mean_displacement_m"] < margin
+    a, b = (load_flight_log(sim_dir / f"flight_surrogate_{t}.npz") for t in (0, 1))
+    assert a.meta["seed"] != b.meta["seed"] and not np.array_equal(a.position, b.position)  # its own gusts each

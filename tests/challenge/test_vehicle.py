@@ -10,6 +10,7 @@ import pytest
 import yaml
 from scipy import signal
 
+from windplan.challenge.turbulence import ESCUDIER_CAP, KAPPA
 from windplan.challenge.vehicle import (
     Calibration,
     VehicleCoefficients,
@@ -127,15 +128,30 @@ def test_a_wind_step_costs_beta_times_the_disturbance_change_over_ki_along_a_pat
                 assert np.count_nonzero(np.abs(np.diff(vc.variation[0, :, 2, 2])) > 1e-6) > 4
 
 
-def test_gusts_and_contact_add_cost_where_they_should():
-    u, _, occ = _uniform_case()
-    k = np.full(occ.shape, 0.5)
+def test_gust_and_contact_terms_are_their_closed_forms_beside_a_wall():
+    # A wall filling x < 3 dx, a uniform 4 m/s wind and uniform TKE in the air: the distance to the wall is
+    # (i - 2.5) dx, the height (k + 0.5) dx, so both terms are known cell by cell (module docstring).
+    dx, shape, k0, v = 0.125, (24, 6, 16), 0.5, 0.5
+    occ = np.zeros(shape, bool)
+    occ[:3] = True
+    u = np.zeros((3, *shape))
+    u[0, ~occ] = 4.0
+    k = np.where(occ, 0.0, k0)
     m = VehicleModel()
-    c = VehicleCoefficients(time_weight_m=0.1, gust=1.0, contact_weight_m_s=1.0, contact_width_m=0.1)
-    vc = vehicle_challenge(u, k, occ, 0.125, m, c, 0.5)
-    assert (vc.terms["gust"][~occ] > 0).all()
-    near, far = vc.terms["contact"][7, 4, 2], vc.terms["contact"][18, 6, 5]  # beside the block / away from it
-    assert near > 100 * far > 0
+    c = VehicleCoefficients(time_weight_m=0.1, gust=0.7, contact_weight_m_s=2.0, contact_width_m=0.1)
+    vc = vehicle_challenge(u, k, occ, dx, m, c, v)
+    i, kz = np.meshgrid(np.arange(3, shape[0]), np.arange(shape[2]), indexing="ij")
+    wall, height = (i - 2.5) * dx, (kz + 0.5) * dx
+    clearance = np.maximum(np.minimum(wall - m.radius_m, height - m.foot_m), 0.0)
+    contact = c.contact_weight_m_s * np.exp(-0.5 * (clearance / c.contact_width_m) ** 2) / v
+    length = np.minimum(KAPPA * np.maximum(np.minimum(height, wall), dx / 2), ESCUDIER_CAP * shape[2] * dx)
+    tau = length / (4.0 + math.sqrt(k0))  # Taylor: the eddy passes at the mean speed plus its own
+    gust = c.gust * np.linalg.norm(m.gust_gain(tau), axis=0) * math.sqrt(2 * k0 / 3) / v
+    for j in range(shape[1]):  # nothing varies across the wind
+        np.testing.assert_allclose(vc.terms["contact"][3:, j, :], contact, rtol=1e-6, atol=1e-15)
+        np.testing.assert_allclose(vc.terms["gust"][3:, j, :], gust, rtol=1e-6)
+    assert contact[0, 0] == pytest.approx(2.0 / v) and contact.min() < 1e-10  # at the wall's foot / far above
+    np.testing.assert_allclose(vc.cost[~occ], (0.1 / v + vc.terms["gust"] + vc.terms["contact"])[~occ], rtol=1e-12)
 
 
 @pytest.mark.parametrize(

@@ -55,7 +55,9 @@ def test_towers_have_setbacks_and_courtyards_have_open_yards_or_wings():
         prisms = procedural_prisms("towers", seed)
         stacked = [(a, b) for a in prisms for b in prisms if abs(b.base - a.top) < 1e-9 and b.base > 0]
         assert stacked, "a tower with no tier on top of another"
-        assert all(b.polygon.area < a.polygon.area for a, b in stacked if a.polygon.covers(b.polygon))
+        setbacks = [(a, b) for a, b in stacked if a.polygon.covers(b.polygon)]
+        assert setbacks, "no tier stands on the one below it"  # else the next line would hold for nothing
+        assert all(b.polygon.area < a.polygon.area for a, b in setbacks)
     shapes = [p.polygon for seed in SEEDS for p in procedural_prisms("courtyards", seed)]
     non_convex = [p for p in shapes if p.convex_hull.area > 1.03 * p.area]  # rings, L and U shapes
     assert len(non_convex) == len(shapes)

@@ -67,6 +67,15 @@ def _smoothstep(x: np.ndarray) -> np.ndarray:
     return x * x * (3.0 - 2.0 * x)
 
 
+def safety_fade(t: np.ndarray, unsafe_t: np.ndarray, window: float) -> np.ndarray:
+    """The compensation's weight ``(n,)`` at the times ``t`` [s] around the unsafe times ``unsafe_t`` [s]: 0 within
+    ``window`` [s] of any of them, 1 beyond ``window + RAMP_S``, a smoothstep ramp between (1 without any)."""
+    if unsafe_t.size == 0:
+        return np.ones(len(t))
+    gap = np.min(np.abs(t[:, None] - unsafe_t[None, :]), axis=1)  # [s] to the nearest unsafe time
+    return _smoothstep((gap - window) / RAMP_S)
+
+
 def compensated_command(trajectory: Trajectory, wind: np.ndarray, *, dx: float, origin: np.ndarray,
                         vehicle: VehicleModel, checker: ClearanceChecker, corridor: Box | None
                         ) -> tuple[Trajectory | None, float]:
@@ -85,8 +94,7 @@ def compensated_command(trajectory: Trajectory, wind: np.ndarray, *, dx: float, 
     unsafe_t = np.zeros(0)
     for window in (0.0, 0.25, 0.5, 1.0, 2.0):
         if unsafe_t.size:
-            gap = np.min(np.abs(t[:, None] - unsafe_t[None, :]), axis=1)  # [s] to the nearest unsafe time
-            weight = np.minimum(weight, _smoothstep((gap - window) / RAMP_S))
+            weight = np.minimum(weight, safety_fade(t, unsafe_t, window))
         cmd = r - weight[:, None] * e
         command = Trajectory(spline=make_interp_spline(t, cmd, k=5, bc_type=(rest, rest)), times=t, waypoints=cmd)
         times, dense = command.sample(max(command.duration / 2000, dx / 8))

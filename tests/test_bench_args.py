@@ -1,0 +1,40 @@
+"""Every bench/ script refuses a bad argument in one line (``error: argument --x: ...``), as the root scripts
+refuse a bad config value, and leaves nothing behind."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+CASES = [
+    ("lbm.py", ["--threads", "1", "--xlb-steps", "0"], "error: argument --xlb-steps: must be >= 1, got 0"),
+    ("lbm.py", ["--every", "1,0"], "error: argument --every: each must be >= 1, got 0"),
+    ("cube.py", ["--average-from", "1.5"], "error: argument --average-from: must be < 1, got 1.5"),
+    ("city_tile.py", ["flow.h5", "--z0", "0"], "error: argument --z0: must be > 0 m, got 0"),
+    ("geometry.py", ["--repeats", "none"], "error: argument --repeats: must be a number, got none"),
+    ("model.py", ["--repeats", "2.5"], "error: argument --repeats: must be a whole number, got 2.5"),
+    ("planner.py", ["--obstacle-cost", "nan"], "error: argument --obstacle-cost: must be finite, got nan"),
+    ("regret.py", ["--pairs", "0"], "error: argument --pairs: must be >= 1, got 0"),
+    ("reproduce.py", ["--trials", "-1"], "error: argument --trials: must be >= 1, got -1"),
+    ("reproduce.py", ["--set", "backend.bogus=1", "--cases", "scenario1", "--challenges", "paper",
+                      "--out", "OUT"], "error: "),
+    ("flight_study.py", ["--seed", "-3"], "error: argument --seed: must be >= 0, got -3"),
+]
+
+
+def test_every_bench_script_is_covered():
+    assert {c[0] for c in CASES} == {p.name for p in (REPO / "bench").glob("*.py")}
+
+
+@pytest.mark.parametrize(("script", "args", "line"), CASES, ids=[f"{c[0]} {' '.join(c[1])}" for c in CASES])
+def test_a_bad_argument_is_one_line(tmp_path, script, args, line):
+    args = [str(tmp_path / "out") if a == "OUT" else a for a in args]
+    proc = subprocess.run([sys.executable, str(REPO / "bench" / script), *args], cwd=tmp_path, capture_output=True,
+                          text=True, timeout=600, check=False)
+    lines = proc.stderr.strip().splitlines()
+    assert proc.returncode in (1, 2) and len(lines) == 1 and lines[0].startswith(line), proc.stderr[-2000:]
+    assert "Traceback" not in proc.stderr + proc.stdout
