@@ -30,7 +30,7 @@ import sys
 from pathlib import Path
 
 from windplan.checks import ArgumentParser, argument
-from windplan.errors import WindplanError
+from windplan.errors import exit_code
 from windplan.study import StudyRequest
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -61,12 +61,7 @@ def main(argv: list[str] | None = None) -> int:
                            args.default_trials, args.vehicle, args.calibration, args.checkpoint)
     from windplan.tasks.study import run
 
-    try:
-        run(request)
-    except WindplanError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 1
-    return 0
+    return exit_code(lambda: run(request))
 
 
 if __name__ == "__main__":

@@ -27,7 +27,7 @@ import sys
 from pathlib import Path
 
 from windplan.checks import ArgumentParser, argument
-from windplan.errors import WindplanError
+from windplan.errors import exit_code
 from windplan.study.regret import RegretRequest
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -50,12 +50,7 @@ def main(argv: list[str] | None = None) -> int:
                             else tuple(args.families), args.samples, args.pairs, args.min_speed, args.seed)
     from windplan.tasks.regret import run
 
-    try:
-        run(request)
-    except WindplanError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 1
-    return 0
+    return exit_code(lambda: run(request))
 
 
 if __name__ == "__main__":

@@ -9,7 +9,8 @@ extra, hardware that is not there. The root scripts print such an error as one l
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable
+import sys
+from collections.abc import Callable, Iterable
 from numbers import Integral, Real
 from typing import Any
 
@@ -43,3 +44,17 @@ def plain(value: Any, digits: int = 6) -> str:
 def plural(n: int, noun: str, nouns: str | None = None) -> str:
     """``"1 trial"``, ``"3 trials"``: a count with its noun in the right number (``nouns`` if not ``noun + "s"``)."""
     return f"{n} {noun if n == 1 else (nouns or noun + 's')}"
+
+
+def exit_code(call: Callable[[], Any]) -> int:
+    """Run ``call``; 0 when it returns, 1 with a :class:`WindplanError` said in one ``error:`` line on stderr.
+
+    What ``bench/`` scripts return from ``main``: the user's mistake is one line, as the root scripts
+    say it; any other exception is a bug and keeps its traceback.
+    """
+    try:
+        call()
+    except WindplanError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
+    return 0

@@ -49,6 +49,7 @@ import numpy as np
 
 from windplan.cfd.errors import CfdError
 from windplan.cfd.units import check_finite
+from windplan.conventions import cell_centres
 
 GENERATORS: tuple[str, ...] = ("digital_filter",)
 PROFILES: tuple[str, ...] = ("en1991", "uniform")
@@ -337,7 +338,7 @@ class TurbulentInlet:
     def __init__(self, inflow: Any, units: Any, extent: tuple[float, float, float], ny: int, nz: int, dx: float,
                  periodic: bool, seed: int) -> None:
         spec: InflowTurbulence = inflow.turbulence
-        heights = (np.arange(nz) + 0.5) * dx
+        heights = cell_centres(nz, dx)
         spec.check_domain(heights, inflow.z0, extent)
         mean = np.asarray(inflow.velocity(heights), dtype=float)
         extent_hint = spec.length_at(heights, inflow.z0) / np.maximum(mean, 0.1 * max(float(mean.max()), 1e-9))

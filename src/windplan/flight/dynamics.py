@@ -3,9 +3,9 @@
 The simulator (:class:`windplan.flight.sim.SimBackend`) flies rotorpy's ``Multirotor``
 (``aero=True``, ``control_abstraction="cmd_motor_speeds"``, no ground model) under rotorpy's
 ``SE3Control``. Both are written for clarity: one 2 ms step builds scipy ``Rotation`` objects
-and small arrays dozens of times and runs ``scipy.integrate.solve_ivp``, about 3 ms of CPU a
-step, so a 10 s flight costs tens of CPU seconds, too much for studies of hundreds of flights
-on a shared machine. This module transcribes the two into numba-compiled functions:
+and small arrays dozens of times and runs ``scipy.integrate.solve_ivp``, so a flight costs
+more CPU time than it lasts (docs/flight.md gives the measured rate), too much for studies of
+hundreds of flights on a shared machine. This module transcribes the two into numba-compiled functions:
 
 * :func:`state_derivative`: ``Multirotor._s_dot_fn`` with ``compute_body_wrench`` (rotor thrust
   and translational lift, rotor drag, parasitic drag, flapping and yaw moments, the motor lag,

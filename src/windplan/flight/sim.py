@@ -327,7 +327,7 @@ class SimBackend:
                                                                          self.integral_limit)
         # RK45 as rotorpy's default, started at the full step: rotorpy would pick the first step
         # by scipy's heuristic each step (two extra evaluations of the dynamics), which the error
-        # control then takes back to the step anyway (bit-identical flights, 8 % less CPU measured)
+        # control then takes back to the step anyway (bit-identical flights, less CPU)
         vehicle = self._rp["Multirotor"](params, initial_state=copy.deepcopy(state),
                                          control_abstraction="cmd_motor_speeds", aero=True,
                                          integrator_kwargs={"method": "RK45", "first_step": 1.0 / self.sim_rate_hz})

@@ -188,8 +188,8 @@ class CfdWind:
         ``tau = l / max(|u| + sqrt(k), 0.1 m/s)``: Taylor's frozen turbulence, an eddy of size
         ``l`` (:meth:`length_scale`) swept past the vehicle by the mean wind; ``sqrt(k)`` is the
         eddies' own velocity scale, which takes over where the mean flow stalls (recirculation
-        behind buildings). Along the scenario-1 plan in the 5 m/s tunnel this gives 0.014-0.53 s,
-        median 0.05 s. The vehicle's own speed (0.5 m/s planned) is neglected against the wind's.
+        behind buildings): short beside walls and the floor, where eddies are small, longer in the
+        free stream. The vehicle's own speed (0.5 m/s planned) is neglected against the wind's.
         """
         p, lead = self._points(points)
         row = self._interp(p)

@@ -99,18 +99,55 @@ def fill(a: np.ndarray, value: float) -> None:
 
 
 @njit(cache=True, nogil=True)
-def _oheap_push(keys: np.ndarray, nodes: np.ndarray, size: int, key: float, node: int) -> int:
-    """Push onto a binary min-heap in ``keys``/``nodes`` (the caller guarantees room)."""
-    i = size
+def _move(keys: np.ndarray, nodes: np.ndarray, dst: int, src: int, pos=None) -> None:
+    """Copy heap slot ``src`` to ``dst``; with ``pos`` (node -> slot, the indexed heap of A*'s decrease-key) the
+    moved node's slot is kept. Without it (None) numba compiles the plain heap, the tracking pruned away."""
+    keys[dst] = keys[src]
+    nodes[dst] = nodes[src]
+    if pos is not None:
+        pos[nodes[dst]] = dst
+
+
+@njit(cache=True, nogil=True)
+def _place(keys: np.ndarray, nodes: np.ndarray, i: int, key: float, node: int, pos=None) -> None:
+    """Write ``(key, node)`` into heap slot ``i`` (``pos`` as in :func:`_move`)."""
+    keys[i] = key
+    nodes[i] = node
+    if pos is not None:
+        pos[node] = i
+
+
+@njit(cache=True, nogil=True)
+def _sift_up(keys: np.ndarray, nodes: np.ndarray, i: int, key: float, node: int, pos=None) -> None:
+    """Put ``(key, node)`` at slot ``i`` of the binary min-heap in ``keys``/``nodes`` and move it up to its place."""
     while i > 0:
         p = (i - 1) >> 1
         if keys[p] <= key:
             break
-        keys[i] = keys[p]
-        nodes[i] = nodes[p]
+        _move(keys, nodes, i, p, pos)
         i = p
-    keys[i] = key
-    nodes[i] = node
+    _place(keys, nodes, i, key, node, pos)
+
+
+@njit(cache=True, nogil=True)
+def _sift_down(keys: np.ndarray, nodes: np.ndarray, size: int, key: float, node: int, pos=None) -> None:
+    """Put ``(key, node)`` at the root of the heap of ``size`` entries and move it down to its place."""
+    i = 0
+    while 2 * i + 1 < size:
+        c = 2 * i + 1
+        if c + 1 < size and keys[c + 1] < keys[c]:
+            c += 1
+        if keys[c] >= key:
+            break
+        _move(keys, nodes, i, c, pos)
+        i = c
+    _place(keys, nodes, i, key, node, pos)
+
+
+@njit(cache=True, nogil=True)
+def _oheap_push(keys: np.ndarray, nodes: np.ndarray, size: int, key: float, node: int) -> int:
+    """Push onto a binary min-heap in ``keys``/``nodes`` (the caller guarantees room)."""
+    _sift_up(keys, nodes, size, key, node)
     return size + 1
 
 
@@ -121,22 +158,7 @@ def _oheap_pop(keys: np.ndarray, nodes: np.ndarray, size: int):
     top_n = nodes[0]
     size -= 1
     if size > 0:
-        key = keys[size]
-        node = nodes[size]
-        i = 0
-        while True:
-            c = 2 * i + 1
-            if c >= size:
-                break
-            if c + 1 < size and keys[c + 1] < keys[c]:
-                c += 1
-            if keys[c] >= key:
-                break
-            keys[i] = keys[c]
-            nodes[i] = nodes[c]
-            i = c
-        keys[i] = key
-        nodes[i] = node
+        _sift_down(keys, nodes, size, keys[size], nodes[size])
     return top_k, top_n, size
 
 
@@ -163,7 +185,7 @@ def _drain(
     """Settle the cells of bucket ``cur`` from list position ``k`` on (the hot loop).
 
     It never reallocates: rebinding a grown array inside the loop made numba keep reference
-    counting in it, and that version ran about 3x slower here. When a bucket slot or the
+    counting in it, and that version ran several times slower. When a bucket slot or the
     overflow heap might overflow it returns ``(code, k)`` so that the caller can grow them
     and resume at ``k``. ``scal`` holds ``[overflow size, entries in window, settled, best meet,
     longest slot]``; the caller sets the longest slot when a bucket starts.
@@ -449,26 +471,8 @@ def astar_search(
         u = hnodes[0]
         pos[u] = -1
         size -= 1
-        if size > 0:
-            # sift the last entry down from the root
-            key = hkeys[size]
-            node = hnodes[size]
-            i = 0
-            while True:
-                c = 2 * i + 1
-                if c >= size:
-                    break
-                if c + 1 < size and hkeys[c + 1] < hkeys[c]:
-                    c += 1
-                if hkeys[c] >= key:
-                    break
-                hkeys[i] = hkeys[c]
-                hnodes[i] = hnodes[c]
-                pos[hnodes[i]] = i
-                i = c
-            hkeys[i] = key
-            hnodes[i] = node
-            pos[node] = i
+        if size > 0:  # the last entry to the root, then down
+            _sift_down(hkeys, hnodes, size, hkeys[size], hnodes[size], pos)
         closed[u] = True
         settled += 1
         if u == goal:
@@ -506,16 +510,5 @@ def astar_search(
                 if i == -1:
                     i = size
                     size += 1
-                # sift up (a decrease-key or an insert)
-                while i > 0:
-                    p = (i - 1) >> 1
-                    if hkeys[p] <= f:
-                        break
-                    hkeys[i] = hkeys[p]
-                    hnodes[i] = hnodes[p]
-                    pos[hnodes[i]] = i
-                    i = p
-                hkeys[i] = f
-                hnodes[i] = v
-                pos[v] = i
+                _sift_up(hkeys, hnodes, i, f, v, pos)  # a decrease-key or an insert
     return g[goal], parent, settled

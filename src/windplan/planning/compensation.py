@@ -35,12 +35,11 @@ from windplan.planning.trajectory import Trajectory, inside
 
 #: Sample rate [Hz] of the predicted error (the loop's bandwidth is a few rad/s).
 RATE_HZ = 20.0
-#: [s] the compensation fades to zero over the flight's last TAPER_S, so the command ends at rest at the goal.
-#: Measured on scenario 1: a 0.5 s fade asks up to 4 m/s^2 of the command (5x the plan's) and doubles the
-#: mean angular velocity; 2 s keeps both near the plan's at the same displacement.
+#: [s] the compensation fades to zero over the flight's last TAPER_S, so the command ends at rest at the goal;
+#: a much shorter fade asks far more acceleration of the command than the plan does and spins the vehicle up.
 TAPER_S = 2.0
 #: [s] the ramps of the compensation's weight beside the parts of the flight where it is dropped for safety
-#: (measured on scenario 1's default mission: 0.5 s ramps raised its mean angular velocity to 0.32 rad/s, 1.5 s to 0.23).
+#: (shorter ramps raise the mean angular velocity of the flight).
 RAMP_S = 1.5
 
 

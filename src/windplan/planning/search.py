@@ -84,9 +84,8 @@ exactness rests on a check done after both threads have been joined:
    Thus ``tau_f + tau_b > L`` at the end and 2 gives ``M = L < tau_f + tau_b``. A read that
    lags only delays the stop. Should the check ever fail, the one-way search is rerun.
 
-Measured with ``bench/planner.py`` at 256 x 256 x 80 on the shared two-core machine (load
-average about 5): ``bidir`` 0.46 s wall and settled 60 % of the cells, the one-way buckets
-0.62-0.66 s (86 %), A* 1.6-1.9 s, ``MCP_Geometric`` 6.9-7.7 s.
+How fast each method is, and how many cells it settles, is measured by ``python bench/planner.py``
+(it prints both); the current figures, with their date and load, are in ``docs/benchmarks.md``.
 
 *A\\** (``method="astar"``, kept as an independent cross-check) with an indexed binary heap
 (decrease-key over flat indices) and
@@ -96,8 +95,8 @@ path length in cells (``sqrt3 d3 + sqrt2 (d2 - d3) + (d1 - d2)`` for the sorted 
 ``c_min |step| = c_min dx octile(u, v)`` (the per-edge term only adds) and ``octile`` obeys the triangle inequality (it is a
 shortest-path metric), so ``h(u) <= w(u, v) + h(v)``, and ``h(goal) = 0``. With a consistent
 heuristic A* settles each cell once with its true distance, so the goal's is optimal.
-On the benchmark field (costs 1-4, ``c_min = 1``) it saved about 1 % of the settlements and
-its heap made it about 3x slower per cell than the buckets.
+On the benchmark field (costs 1-4, ``c_min = 1``) its heuristic saves few settlements and its
+heap costs more per cell than the buckets (``python bench/planner.py --methods astar bucket``).
 
 Rounding: the arguments are in exact arithmetic; the margins above keep the bucket and floor
 inequalities true under float64 rounding, and distances differ from scikit-image's only by

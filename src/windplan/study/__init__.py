@@ -14,7 +14,7 @@ and the task layer (:mod:`windplan.tasks.study`) drive it.
 * :mod:`~windplan.study.calibration`: the coefficient grid and the rule that picks the calibration.
 """
 
-from windplan.study.calibration import MAX_TIME_RATIO, calibrate, choose, coefficient_grid, score_candidate
+from windplan.study.calibration import GRID, MAX_TIME_RATIO, calibrate, choose, coefficient_grid, score_candidate
 from windplan.study.errors import StudyError
 from windplan.study.journal import STUDY_FORMAT, read_records
 from windplan.study.missions import draw_missions, mission_jobs
@@ -25,6 +25,7 @@ from windplan.study.scenes import SCENE_SETS, SceneConfig, StudyRequest, StudySc
 from windplan.study.statistics import TIE_M, bootstrap_mean_ci, paired_rows, scene_groups, summarise_study
 
 __all__ = [
+    "GRID",
     "LABELS",
     "MAX_TIME_RATIO",
     "PLANS",

@@ -29,6 +29,8 @@ from windplan.study.statistics import paired_rows
 
 log = logging.getLogger(__name__)
 
+#: The candidate coefficients ``bench/flight_study.py calibrate`` flies (the others stay at their first-principles values).
+GRID = {"smoothing": [0.0, 0.25, 0.5], "time_weight_m": [0.003, 0.01, 0.03], "contact_weight_m_s": [0.0, 0.05, 0.2]}
 #: A calibration candidate may fly at most this much longer than the naive plans.
 MAX_TIME_RATIO = 1.25
 RULE = f"lowest mean displacement / naive with flight time <= {MAX_TIME_RATIO}x naive and no more contacts"

@@ -35,6 +35,7 @@ from windplan.challenge.weights import ChallengeWeights
 from windplan.geometry.errors import GeometryError
 from windplan.geometry.procedural import parse_geometry_id
 from windplan.study import (
+    GRID,
     SCENE_SETS,
     SceneConfig,
     StudyError,
@@ -53,10 +54,6 @@ from windplan.tasks.plan import challenge_spec
 from windplan.tasks.winds import PlanTaskError, surrogate_flow
 
 log = logging.getLogger(__name__)
-
-#: Candidate coefficients of the calibration (the others stay at their first-principles values).
-GRID = {"smoothing": [0.0, 0.25, 0.5], "time_weight_m": [0.003, 0.01, 0.03], "contact_weight_m_s": [0.0, 0.05, 0.2]}
-
 
 def _overrides(name: str) -> list[str]:
     """The ``plan`` overrides that select a study scene (StudyError: neither a scenario nor a tunnel layout)."""
