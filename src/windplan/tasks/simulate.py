@@ -26,13 +26,18 @@ log = logging.getLogger(__name__)
 
 
 def make_schedule(spec: Mapping[str, Any], scene: Scene, inflow: Inflow) -> Schedule:
-    """A named preset, or ``flow_throughs = [total, average_start, average_every]`` for this scene and wind."""
+    """A named preset, or ``flow_throughs = [total, average_start, average_every]`` for this scene and wind;
+    with ``converge`` set, ``flow_throughs`` is ``[cap, shortest start-up, sample interval]``."""
     throughs = spec.get("flow_throughs")
+    converge = spec.get("converge")
     if throughs is None:
+        if converge is not None:
+            raise CfdError("schedule.converge needs schedule.flow_throughs=[cap, shortest start-up, sample interval] "
+                           "in flow-through times")
         return Schedule.preset(spec.get("preset", "cpu"))
     units = inflow.lattice_units(scene.dx, scene.extent[2])
     per = flow_through_steps(scene.extent[0], inflow.speed, units)
-    return Schedule.from_flow_throughs(*throughs, steps_per_flow_through=per)
+    return Schedule.from_flow_throughs(*throughs, steps_per_flow_through=per, converge=converge)
 
 
 def engine_version(name: str) -> str:
@@ -70,14 +75,22 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     if not result.stable:
         raise CfdError(f"the run went unstable ({result.diagnostics.reason}); nothing was written but "
                        f"{out / 'diagnostics.json'}")
+    averaging = result.averaging
+    if averaging is not None and averaging.converged is False:
+        if schedule.converge.on_unconverged == "reject":
+            raise CfdError(f"{averaging.reason}; nothing was written but {out / 'diagnostics.json'} "
+                           f"(schedule.converge.on_unconverged=reject)")
+        log.warning("kept unconverged (flagged in flow.h5): %s", averaging.reason)
     sample = sample_from_result(scene.name, scene.name, result, int(cfg.seed), engine_version(solver.name))
     write_shard(out / "flow.h5", [sample], flow_dtype=cfg.flow_dtype)
     from windplan.cfd.figures import plot_flow_slices
 
     plot_flow_slices(result.fields, scene, out / "flow.png",
                      title=f"{scene.name}: {inflow.speed:g} m/s from {inflow.wind_from_deg:g}°, {solver.name}")
-    log.info("%s: %d steps at %.1f MLUPS, density drift %.4f; wrote %s", diag["verdict"], diag["steps"],
-             diag["mlups"], diag["density_drift"], out / "flow.h5")
+    errors = ", ".join(f"{c} {e:.1%}" for c, e in averaging.relative_error.items())
+    log.info("%s: %d steps at %.1f MLUPS, density drift %.4f; start-up %.1f and averages over %.1f flow-throughs, "
+             "sampling errors %s; wrote %s", diag["verdict"], diag["steps"], diag["mlups"], diag["density_drift"],
+             averaging.startup_flow_throughs, averaging.averaging_flow_throughs, errors, out / "flow.h5")
     return diag
 
 
@@ -90,12 +103,15 @@ class CampaignGeometries:
     inflows: dict[str, dict] = field(default_factory=dict)
     per_geometry: dict[str, int] = field(default_factory=dict)
     fixed: dict[str, float] = field(default_factory=dict)
+    schedules: dict[str, dict] = field(default_factory=dict)  # a section's own schedule keys, over the run's
 
-    def add(self, gid: str, builder: Callable[[], Scene], inflow: Mapping[str, Any], count: int,
+    def add(self, gid: str, builder: Callable[[], Scene], section: Mapping[str, Any], count: int,
             fixed_direction: float | None = None) -> None:
         if gid in self.builders:
             raise CfdError(f"the campaign names geometry {gid!r} twice")
-        self.builders[gid], self.inflows[gid], self.per_geometry[gid] = builder, dict(inflow), int(count)
+        self.builders[gid], self.per_geometry[gid] = builder, int(count)
+        self.inflows[gid] = dict(section.get("inflow") or {})
+        self.schedules[gid] = dict(section.get("schedule") or {})
         if fixed_direction is not None:
             self.fixed[gid] = float(fixed_direction)
 
@@ -115,7 +131,8 @@ def _step_progress(total: int, enabled: bool) -> Iterator[Callable[[int, int], N
 def campaign_geometries(campaign: Mapping[str, Any]) -> CampaignGeometries:
     """The geometries a campaign config names (sections ``windtunnel``, ``osm``, ``procedural``).
 
-    ``per_geometry`` of the campaign is the default sample count; a section may set its own.
+    ``per_geometry`` of the campaign is the default sample count; a section may set its own, and its
+    own ``inflow`` and ``schedule`` (keys over the run's ``schedule``, e.g. a converge target per scale).
     """
     geos = CampaignGeometries()
     default_count = campaign.get("per_geometry", 1)
@@ -126,7 +143,7 @@ def campaign_geometries(campaign: Mapping[str, Any]) -> CampaignGeometries:
         for name in tunnel["scenes"]:
             for seed in range(tunnel["variants"]):
                 geos.add(f"{name}-v{seed}", lambda n=name, s=seed: variant(n, s, tunnel["dx"], tuple(tunnel["extent"])),
-                         tunnel.get("inflow", {}), tunnel.get("per_geometry", default_count),
+                         tunnel, tunnel.get("per_geometry", default_count),
                          fixed_direction=270.0)  # the fans blow along +x
     osm = campaign.get("osm")
     if osm:
@@ -142,7 +159,7 @@ def campaign_geometries(campaign: Mapping[str, Any]) -> CampaignGeometries:
                 gid = f"{Path(file).name.split('.')[0]}@{x:.0f},{y:.0f}"
                 geos.add(gid, lambda b=buildings, r=report, c=(x, y), g=gid:
                          cut_tile(b, r.crs, c, osm["footprint"], osm["dx"], osm["shape"], name=g, report=r, clip=True),
-                         osm.get("inflow", {}), osm.get("per_geometry", default_count))
+                         osm, osm.get("per_geometry", default_count))
     for group in campaign.get("procedural") or []:
         from windplan.geometry.procedural import parse_geometry_id, procedural_geometry_ids, procedural_scene
 
@@ -150,7 +167,7 @@ def campaign_geometries(campaign: Mapping[str, Any]) -> CampaignGeometries:
         for gid in procedural_geometry_ids(group["families"], range(first, first + group["seeds"]), group["scale"]):
             family, seed, scale = parse_geometry_id(gid)
             geos.add(gid, lambda f=family, k=seed, s=scale: procedural_scene(f, k, s),
-                     group.get("inflow", {}), group.get("per_geometry", default_count),
+                     group, group.get("per_geometry", default_count),
                      fixed_direction=group.get("fixed_direction"))
     if not geos.builders:
         raise CfdError("the campaign names no geometries (give windtunnel, osm and/or procedural)")
@@ -168,11 +185,12 @@ def _campaign(cfg: DictConfig, solver: Solver) -> dict[str, Any]:
     version = engine_version(solver.name)
     total = {"accepted": 0, "rejected": 0, "already_done": 0, "already_rejected": 0, "planned": 0, "shards": []}
     # Inflow options and schedules depend on the geometry: run one geometry kind at a time.
-    for kind_ids in _group_by_inflow(builders, inflows):
+    for kind_ids in _group_by_inflow(builders, inflows, geos.schedules):
         group = [s for s in samples if s.geometry_id in kind_ids]
         first = builders[group[0].geometry_id]()
         inflow = inflows[group[0].geometry_id]
-        schedule = make_schedule(schedule_spec, first, Inflow(speed=campaign["speed_range"][1], **inflow))
+        spec = {**schedule_spec, **geos.schedules[group[0].geometry_id]}
+        schedule = make_schedule(spec, first, Inflow(speed=campaign["speed_range"][1], **inflow))
         summary = run_campaign(group, lambda gid: builders[gid](), solver, schedule, out_dir, inflow_options=inflow,
                                shard_size=campaign["shard_size"], flow_dtype=cfg.flow_dtype,
                                part=campaign["part"], parts=campaign["parts"], progress=cfg.progress,
@@ -187,8 +205,11 @@ def _campaign(cfg: DictConfig, solver: Solver) -> dict[str, Any]:
     return total
 
 
-def _group_by_inflow(builders: Mapping[str, Any], inflows: Mapping[str, dict]) -> list[set[str]]:
+def _group_by_inflow(builders: Mapping[str, Any], inflows: Mapping[str, dict],
+                     schedules: Mapping[str, dict]) -> list[set[str]]:
+    """Geometry ids grouped by (inflow options, section schedule), in the campaign's order."""
     groups: dict[str, set[str]] = {}
     for gid in builders:
-        groups.setdefault(json.dumps(inflows[gid], sort_keys=True), set()).add(gid)
+        key = json.dumps([inflows[gid], schedules[gid]], sort_keys=True)
+        groups.setdefault(key, set()).add(gid)
     return list(groups.values())
