@@ -20,7 +20,6 @@ which checks the error estimate itself). The goal: B differs from A by <= 15 % i
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 import time
@@ -29,6 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
+from windplan.checks import ArgumentParser, argument
 from windplan.conventions import FIELD_CHANNELS
 
 REPO = Path(__file__).resolve().parents[1]
@@ -136,17 +136,17 @@ def twice(name: str, cap: float, target_u: float, target_k: float, seed: int) ->
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser = ArgumentParser(description=__doc__.split("\n\n")[0])
     sub = parser.add_subparsers(dest="mode", required=True)
     ds = sub.add_parser("dataset", help="distribution of the recorded sampling errors")
     ds.add_argument("directory", type=Path)
     tw = sub.add_parser("twice", help="converged runs against runs twice as long")
     tw.add_argument("--scales", nargs="+", choices=tuple(SCALES), default=list(SCALES))
     tw.add_argument("--scenes", nargs="+", default=None, help="geometry ids (default: 5 per scale)")
-    tw.add_argument("--cap", type=float, default=60.0)
-    tw.add_argument("--target-u", type=float, default=0.01)
-    tw.add_argument("--target-k", type=float, default=0.1)
-    tw.add_argument("--seed", type=int, default=1)
+    tw.add_argument("--cap", type=argument(minimum=0, strict=True), default=60.0)
+    tw.add_argument("--target-u", type=argument(minimum=0, strict=True), default=0.01)
+    tw.add_argument("--target-k", type=argument(minimum=0, strict=True), default=0.1)
+    tw.add_argument("--seed", type=argument(minimum=0, integer=True), default=1)
     parser.add_argument("--json", type=Path, default=None)
     args = parser.parse_args(argv)
     if args.mode == "dataset":
@@ -154,9 +154,6 @@ def main(argv: list[str] | None = None) -> None:
             sys.exit(f"error: {args.directory} is not a directory")
         result = dataset_report(args.directory)
     else:
-        for name, value in (("--cap", args.cap), ("--target-u", args.target_u), ("--target-k", args.target_k)):
-            if not value > 0:
-                sys.exit(f"error: {name} must be > 0, got {value}")
         names = args.scenes or [s for scale in args.scales for s in {"tunnel": TUNNEL_SCENES, "city": CITY_SCENES}[scale]]
         result = []
         for name in names:

@@ -17,15 +17,15 @@ of the log law.
 
 from __future__ import annotations
 
-import argparse
 import json
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
 from windplan.cfd import Inflow, Schedule, flow_through_steps, make_solver
+from windplan.checks import ArgumentParser, argument
+from windplan.conventions import cell_centres
 from windplan.geometry import Scene
 
 SCALES = {
@@ -50,7 +50,7 @@ def measure(scale: str, speed: float, cap: float, target_u: float, target_k: flo
     if not result.stable:
         raise SystemExit(f"error: the {scale} run went unstable: {result.diagnostics.reason}")
     nx, _, nz = scene.shape
-    z = (np.arange(nz) + 0.5) * scene.dx
+    z = cell_centres(nz, scene.dx)
     law = inflow.velocity(z)
     k_target = inflow.target_tke(z)
     out = {"scale": scale, "grid": list(scene.shape), "wall_s": round(wall, 1), "averaging": result.averaging.as_dict(),
@@ -83,19 +83,15 @@ def report(res: dict) -> None:
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser = ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--scale", choices=(*SCALES, "both"), default="both")
-    parser.add_argument("--speed", type=float, default=4.0, help="reference speed [m/s]")
-    parser.add_argument("--cap", type=float, default=60.0, help="flow-throughs at most")
-    parser.add_argument("--target-u", type=float, default=0.01)
-    parser.add_argument("--target-k", type=float, default=0.05)
-    parser.add_argument("--seed", type=int, default=1)
+    parser.add_argument("--speed", type=argument(minimum=0, strict=True), default=4.0, help="reference speed [m/s]")
+    parser.add_argument("--cap", type=argument(minimum=0, strict=True), default=60.0, help="flow-throughs at most")
+    parser.add_argument("--target-u", type=argument(minimum=0, strict=True), default=0.01)
+    parser.add_argument("--target-k", type=argument(minimum=0, strict=True), default=0.05)
+    parser.add_argument("--seed", type=argument(minimum=0, integer=True), default=1)
     parser.add_argument("--json", type=Path, default=None)
     args = parser.parse_args(argv)
-    for name, value in (("--speed", args.speed), ("--cap", args.cap), ("--target-u", args.target_u),
-                        ("--target-k", args.target_k)):
-        if not value > 0:
-            sys.exit(f"error: {name} must be > 0, got {value}")
     results = [measure(s, args.speed, args.cap, args.target_u, args.target_k, args.seed)
                for s in (SCALES if args.scale == "both" else [args.scale])]
     for res in results:

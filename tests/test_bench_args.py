@@ -23,6 +23,8 @@ CASES = [
     ("reproduce.py", ["--set", "backend.bogus=1", "--cases", "scenario1", "--challenges", "paper",
                       "--out", "OUT"], "error: "),
     ("flight_study.py", ["--seed", "-3"], "error: argument --seed: must be >= 0, got -3"),
+    ("inflow.py", ["--cap", "abc"], "error: argument --cap: must be a number, got abc"),
+    ("convergence.py", ["twice", "--target-u", "0"], "error: argument --target-u: must be > 0, got 0"),
 ]
 
 
