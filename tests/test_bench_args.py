@@ -1,9 +1,13 @@
 """Every bench/ script refuses a bad argument in one line (``error: argument --x: ...``), as the root scripts
-refuse a bad config value, and leaves nothing behind."""
+refuse a bad config value, before it does any work.
+
+The scripts run in this process (``runpy``, as ``python bench/<script>`` runs them): a refusal is a
+``SystemExit`` with one line on stderr; any other exception fails the test with its traceback.
+"""
 
 from __future__ import annotations
 
-import subprocess
+import runpy
 import sys
 from pathlib import Path
 
@@ -20,8 +24,6 @@ CASES = [
     ("planner.py", ["--obstacle-cost", "nan"], "error: argument --obstacle-cost: must be finite, got nan"),
     ("regret.py", ["--pairs", "0"], "error: argument --pairs: must be >= 1, got 0"),
     ("reproduce.py", ["--trials", "-1"], "error: argument --trials: must be >= 1, got -1"),
-    ("reproduce.py", ["--set", "backend.bogus=1", "--cases", "scenario1", "--challenges", "paper",
-                      "--out", "OUT"], "error: "),
     ("flight_study.py", ["--seed", "-3"], "error: argument --seed: must be >= 0, got -3"),
     ("inflow.py", ["--cap", "abc"], "error: argument --cap: must be a number, got abc"),
     ("convergence.py", ["twice", "--target-u", "0"], "error: argument --target-u: must be > 0, got 0"),
@@ -33,10 +35,12 @@ def test_every_bench_script_is_covered():
 
 
 @pytest.mark.parametrize(("script", "args", "line"), CASES, ids=[f"{c[0]} {' '.join(c[1])}" for c in CASES])
-def test_a_bad_argument_is_one_line(tmp_path, script, args, line):
-    args = [str(tmp_path / "out") if a == "OUT" else a for a in args]
-    proc = subprocess.run([sys.executable, str(REPO / "bench" / script), *args], cwd=tmp_path, capture_output=True,
-                          text=True, timeout=600, check=False)
-    lines = proc.stderr.strip().splitlines()
-    assert proc.returncode in (1, 2) and len(lines) == 1 and lines[0].startswith(line), proc.stderr[-2000:]
-    assert "Traceback" not in proc.stderr + proc.stdout
+def test_a_bad_argument_is_one_line(tmp_path, monkeypatch, capsys, script, args, line):
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setattr(sys, "argv", [str(REPO / "bench" / script), *args])
+    with pytest.raises(SystemExit) as info:
+        runpy.run_path(str(REPO / "bench" / script), run_name="__main__")
+    out = capsys.readouterr()
+    lines = out.err.strip().splitlines()
+    assert info.value.code in (1, 2) and len(lines) == 1 and lines[0].startswith(line), out.err[-2000:]
+    assert out.out == "" and list(tmp_path.iterdir()) == []  # refused before doing anything

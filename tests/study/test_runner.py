@@ -3,8 +3,7 @@ resuming a killed study loses and doubles nothing; a bad request is one clear li
 
 from __future__ import annotations
 
-import subprocess
-import sys
+import runpy
 
 import numpy as np
 import pytest
@@ -94,9 +93,12 @@ def test_a_scene_without_cfd_or_an_unknown_scene_is_one_clear_line(scenario1_con
     (["--workers", "two"], "error: argument --workers: must be a number, got two"),
     (["survey"], "error: argument command: invalid choice: 'survey'"),
 ])
-def test_the_bench_refuses_a_bad_request_in_one_line(tmp_path, args, line):
-    done = subprocess.run([sys.executable, str(ROOT / "bench" / "flight_study.py"), *args, "--out", str(tmp_path / "o")],
-                          capture_output=True, text=True, check=False, timeout=300)
-    lines = done.stderr.strip().splitlines()
-    assert done.returncode in (1, 2) and len(lines) == 1 and lines[0].startswith(line), done.stderr
+def test_the_bench_refuses_a_bad_request_in_one_line(tmp_path, capsys, args, line):
+    main = runpy.run_path(str(ROOT / "bench" / "flight_study.py"))["main"]
+    try:
+        code = main([*args, "--out", str(tmp_path / "o")])
+    except SystemExit as exc:  # argparse's refusal
+        code = exc.code
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert code in (1, 2) and len(lines) == 1 and lines[0].startswith(line), lines
     assert not (tmp_path / "o").exists()

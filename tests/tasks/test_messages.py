@@ -239,3 +239,13 @@ def test_a_refused_run_leaves_its_directory_only_if_it_wrote_results(tmp_path, w
         log_file.close()
     assert run_dir.exists() == wrote_results and (tmp_path / "outputs").exists()
     assert closed == (not wrote_results)  # the log was closed before its folder went
+
+
+def test_a_config_the_task_layer_cannot_compose_is_one_task_error_line():
+    from windplan.tasks import compose
+
+    with pytest.raises(TaskError, match=r"^Could not override 'backend.bogus'.*\+backend.bogus=1$") as info:
+        compose("fly", ["backend.bogus=1"])
+    assert "\n" not in str(info.value)
+    with pytest.raises(TaskError, match="Could not find 'backend/warp'; the options are cflib, none, sim"):
+        compose("fly", ["backend=warp"])
