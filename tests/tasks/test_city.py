@@ -12,11 +12,12 @@ import pytest
 from hydra import compose, initialize_config_dir
 
 from windplan.geometry import Box, Scene
+from windplan.geometry.frame import TileFrame
+from windplan.geometry.scenario import build_scene
 from windplan.geometry.tiles import xy_to_lonlat
 from windplan.planning import ClearanceChecker, load_plan
 from windplan.tasks import city
 from windplan.tasks.plan import PlanTaskError, run
-from windplan.tasks.scenario import build_scene
 
 REPO = Path(__file__).resolve().parents[2]
 CONF_DIR = REPO / "conf"
@@ -57,13 +58,13 @@ def test_helsinki_plans_with_the_city_surrogate_by_default(tmp_path, tile, train
     out, cfg = _plan(tmp_path, f"checkpoint={trained_checkpoint}")
     rows = run(cfg)
     assert [r["source"] for r in rows] == ["surrogate", "naive"]
-    frame = city.TileFrame.of(tile)
+    frame = TileFrame.of(tile)
     checker = ClearanceChecker(tile.occupancy, tile.dx, tile.origin, cfg.scenario.clearance_m)
     for source in ("surrogate", "naive"):
         for suffix in (".json", ".csv", ".geojson", ".plan", ".waypoints"):
             assert (out / f"plan_{source}{suffix}").stat().st_size > 0
         plan = load_plan(out / f"plan_{source}.json")
-        assert plan.source["tile_centre_lonlat"] == pytest.approx(list(frame.centre_lonlat))
+        assert plan.provenance.tile_centre_lonlat == pytest.approx(frame.centre_lonlat)
         assert plan.limits["v_max"] == 5.0 and plan.poly4d == []
         # The default end points: 20 m inside the corridor's SW and NE corners at 20 m, on clear columns.
         assert np.abs(frame.to_local(plan.start) - [-80.0, -80.0, 20.0]).max() <= 2 * tile.dx
@@ -98,7 +99,7 @@ def test_default_end_points_take_the_nearest_clear_column():
 
 
 def test_lonlat_and_tile_local_end_points(tmp_path, tile):
-    frame = city.TileFrame.of(tile)
+    frame = TileFrame.of(tile)
     lon, lat = xy_to_lonlat(frame.centre_xy[0] - 60.0, frame.centre_xy[1] + 70.0, tile.crs)
     out, cfg = _plan(tmp_path, "source=naive", f"start_lonlat=[{lon},{lat},25.0]", "goal=[60.0,-70.0,30.0]")
     run(cfg)
@@ -108,7 +109,7 @@ def test_lonlat_and_tile_local_end_points(tmp_path, tile):
 
 
 def _far_but_in_the_extract(tile):
-    frame = city.TileFrame.of(tile)
+    frame = TileFrame.of(tile)
     x, y = frame.centre_xy[0] + 300.0, frame.centre_xy[1]
     ext = frame.data_extent_xy
     assert ext[0] <= x <= ext[2] and ext[1] <= y <= ext[3]
@@ -121,19 +122,19 @@ def _far_but_in_the_extract(tile):
         ({"start_lonlat": [23.76, 61.50, 20.0]}, (r"start_lonlat \(23.760000, 61.500000\) lies outside the extract .*"
                                                   r"helsinki_centre.osm.pbf, which covers lon")),
         ({"goal_lonlat": "FAR"}, r"goal_lonlat .* outside this tile .* scenario.centre_lonlat="),
-        ({"start_lonlat": [24.9, 60.1]}, r"start_lonlat must be \[lon, lat, alt\]"),
+        ({"start_lonlat": [24.9, 60.1]}, r"start_lonlat must be three finite numbers \[lon, lat \[deg\], alt"),
         ({"start_lonlat": [24.9, 91.0, 20.0]}, r"start_lonlat: .*lat in \[-90, 90\]"),
         ({"start": [200.0, 0.0, 20.0]}, (r"start \(200.0, 0.0, 20.0\) m \(tile-local\) lies outside the tile: the tile "
                                         r"spans x in \[-128, 128\]")),
         ({"goal": [90.0, 0.0, 70.0]}, r"goal .* lies outside the tile"),
         ({"goal": [0.0, 110.0, 20.0]}, r"goal .* lies outside the corridor"),
-        ({"goal": [0.0, 0.0, "high"]}, r"goal must be three finite tile-local coordinates"),
+        ({"goal": [0.0, 0.0, "high"]}, r"goal must be three finite numbers \[tile-local x, y, z in m\]"),
         ({"start": [0.0, 0.0, 20.0], "start_lonlat": [24.9, 60.1, 20.0]}, "not both"),
         ({"start": "SOLID"}, r"start \(.*\) m \(tile-local\) lies inside a building"),
     ],
 )
 def test_bad_city_end_points_are_refused_in_tile_local_terms(tile, given, message):
-    frame = city.TileFrame.of(tile)
+    frame = TileFrame.of(tile)
     spec = _compose([*SMALL, "paths.output_dir=unused"]).scenario
     box = city.corridor(spec, tile, frame)
     if given.get("goal_lonlat") == "FAR":  # inside the extract, 300 m east of the tile centre: outside the tile

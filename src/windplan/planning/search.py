@@ -84,9 +84,8 @@ exactness rests on a check done after both threads have been joined:
    Thus ``tau_f + tau_b > L`` at the end and 2 gives ``M = L < tau_f + tau_b``. A read that
    lags only delays the stop. Should the check ever fail, the one-way search is rerun.
 
-Measured with ``bench/planner.py`` at 256 x 256 x 80 on the shared two-core machine (load
-average about 5): ``bidir`` 0.46 s wall and settled 60 % of the cells, the one-way buckets
-0.62-0.66 s (86 %), A* 1.6-1.9 s, ``MCP_Geometric`` 6.9-7.7 s.
+How fast each method is, and how many cells it settles, is measured by ``python bench/planner.py``
+(it prints both); the current figures, with their date and load, are in ``docs/benchmarks.md``.
 
 *A\\** (``method="astar"``, kept as an independent cross-check) with an indexed binary heap
 (decrease-key over flat indices) and
@@ -96,8 +95,8 @@ path length in cells (``sqrt3 d3 + sqrt2 (d2 - d3) + (d1 - d2)`` for the sorted 
 ``c_min |step| = c_min dx octile(u, v)`` (the per-edge term only adds) and ``octile`` obeys the triangle inequality (it is a
 shortest-path metric), so ``h(u) <= w(u, v) + h(v)``, and ``h(goal) = 0``. With a consistent
 heuristic A* settles each cell once with its true distance, so the goal's is optimal.
-On the benchmark field (costs 1-4, ``c_min = 1``) it saved about 1 % of the settlements and
-its heap made it about 3x slower per cell than the buckets.
+On the benchmark field (costs 1-4, ``c_min = 1``) its heuristic saves few settlements and its
+heap costs more per cell than the buckets (``python bench/planner.py --methods astar bucket``).
 
 Rounding: the arguments are in exact arithmetic; the margins above keep the bucket and floor
 inequalities true under float64 rounding, and distances differ from scikit-image's only by
@@ -117,7 +116,8 @@ from typing import Literal
 
 import numpy as np
 
-from windplan.conventions import cell_index
+from windplan.checks import check_number
+from windplan.conventions import cell_centre, cell_index
 from windplan.errors import plain
 from windplan.geometry.scene import Box
 from windplan.planning import _kernels
@@ -314,9 +314,7 @@ def find_path(
         an impassable cell, a goal that cannot be reached inside the corridor, or a variation
         field of another grid or not finite on passable cells.
     """
-    dx = float(dx)
-    if not math.isfinite(dx) or dx <= 0:
-        raise PlanningError(f"dx must be a positive number of metres, got {dx!r}")
+    dx = check_number(dx, "dx", minimum=0, strict=True, unit="m", error=PlanningError)
     c = check_cost(cost)
     var = check_variation(variation, c)
     org = _as_point("origin", origin)
@@ -411,7 +409,7 @@ def find_path(
     flat_arr = np.asarray(flat, np.int64)
     cells = np.stack([flat_arr // strides[0], (flat_arr // strides[1]) % pshape[1], flat_arr % pshape[2]], axis=1)
     cells = cells - 1 + lo
-    points = org + (cells + 0.5) * dx
+    points = cell_centre(cells, org, dx)
     return PathResult(cells=cells, points=points, cost=float(total), settled=int(settled), method=method, seconds=seconds)
 
 
