@@ -25,24 +25,51 @@ from windplan.planning import path_cost
 CONF = Path(__file__).resolve().parents[2] / "conf"
 
 
-def test_the_default_vehicle_is_what_the_simulator_flies():
-    rotorpy = pytest.importorskip("rotorpy")  # noqa: F841
+@pytest.mark.parametrize("name, module", [("crazyflie_brushless", "crazyfliebrushless_params"),
+                                          ("crazyflie_2", "crazyflie_params"),
+                                          ("px4_sihsim_quadx", "px4_sihsim_quadx_params")])
+def test_every_conf_vehicle_is_its_rotorpy_airframe_with_rotorpy_s_position_gains(name, module):
+    pytest.importorskip("rotorpy")
+    import importlib
+
     from rotorpy.controllers.quadrotor_control import SE3Control
-    from rotorpy.vehicles import crazyflie_params, crazyfliebrushless_params
 
-    from windplan.flight.sim import DEFAULT_FOOT_M, DEFAULT_KI, DEFAULT_VEHICLE_RADIUS_M
-
-    params = crazyfliebrushless_params.quad_params
+    params = importlib.import_module(f"rotorpy.vehicles.{module}").quad_params
     control = SE3Control(params)
-    expected = VehicleModel.from_rotorpy(params, "crazyflie_brushless", kp=tuple(control.kp_pos),
-                                         kd=tuple(control.kd_pos), ki=DEFAULT_KI, radius_m=DEFAULT_VEHICLE_RADIUS_M,
-                                         foot_m=DEFAULT_FOOT_M)
-    assert VehicleModel() == expected
-    assert VehicleModel.from_dict(yaml.safe_load((CONF / "vehicle" / "crazyflie_brushless.yaml").read_text())) == expected
-    other = VehicleModel.from_dict(yaml.safe_load((CONF / "vehicle" / "crazyflie_2.yaml").read_text()))
-    cf2 = crazyflie_params.quad_params
-    assert (other.mass_kg, other.thrust_coefficient, other.rotor_drag, other.inflow_drag, other.translational_lift) == (
-        cf2["mass"], cf2["k_eta"], cf2["k_d"], cf2["k_z"], cf2["k_h"])
+    conf = VehicleModel.from_dict(yaml.safe_load((CONF / "vehicle" / f"{name}.yaml").read_text()))
+    expected = VehicleModel.from_rotorpy(params, name, kp=tuple(control.kp_pos), kd=tuple(control.kd_pos),
+                                         radius_m=conf.radius_m, foot_m=conf.foot_m)
+    got, want = conf.as_dict(), expected.as_dict()
+    assert got.keys() == want.keys() and got.pop("name") == want.pop("name")
+    differ = [k for k in got if not np.allclose(np.asarray(got[k], float), np.asarray(want[k], float), rtol=1e-12, atol=0)]
+    assert differ == []
+    assert (control.kp_att, control.kd_att) == (conf.kp_att, conf.kd_att)
+    params_back = conf.multirotor_params()
+    for key in ("mass", "k_eta", "k_d", "k_z", "k_h", "c_Dx", "tau_m", "rotor_speed_max", "Ixx", "Izz"):
+        assert params_back[key] == pytest.approx(params[key], rel=1e-12)
+    np.testing.assert_allclose(np.stack(list(params_back["rotor_pos"].values())),
+                               np.stack(list(params["rotor_pos"].values())), rtol=1e-12)
+
+
+def test_the_default_vehicle_is_the_brushless_conf_entry():
+    assert VehicleModel() == VehicleModel.from_dict(yaml.safe_load((CONF / "vehicle" / "crazyflie_brushless.yaml")
+                                                                   .read_text()))
+
+
+def test_a_perturbed_vehicle_scales_mass_inertia_and_every_drag_and_refuses_the_unphysical():
+    px4 = VehicleModel.from_dict(yaml.safe_load((CONF / "vehicle" / "px4_sihsim_quadx.yaml").read_text()))
+    heavy = px4.perturbed(mass=1.1, drag=0.7)
+    assert heavy.mass_kg == pytest.approx(1.1) and heavy.inertia_kg_m2 == pytest.approx((0.0275, 0.0275, 0.033))
+    assert heavy.parasitic_drag == pytest.approx((0.007,) * 3) and heavy.thrust_coefficient == px4.thrust_coefficient
+    cf = VehicleModel().perturbed(drag=1.3)
+    assert (cf.rotor_drag, cf.inflow_drag) == pytest.approx((1.3 * 5.09e-06, 1.3 * 1.19e-05))
+    assert VehicleModel().perturbed() is not None and VehicleModel().perturbed() == VehicleModel()
+    for kwargs, message in (({"mass": 0.0}, "mass perturbation .* must be > 0"),
+                            ({"mass": float("nan")}, "mass perturbation .* must be finite"),
+                            ({"drag": -0.3}, "drag perturbation .* must be >= 0"),
+                            ({"mass": 4.0}, "cannot fly: its rotors at full speed lift")):
+        with pytest.raises(ValueError, match=message):
+            VehicleModel().perturbed(**kwargs)
 
 
 def test_drag_and_lift_rates_are_rotorpy_s_wrench_at_hover():
@@ -85,7 +112,17 @@ def test_the_gust_gain_is_the_rms_error_of_simulated_ou_gusts():
     t = np.arange(n) * dt
     poly = m.loop_polynomials()[0]
     _, e, _ = signal.lsim(signal.lti([m.drag_rate[0], 0.0], poly), z, t)
-    assert np.std(e[n // 10:]) == pytest.approx(float(m.gust_gain(np.array(tau))[0]), rel=0.05)
+    assert np.std(e[n // 10:]) == pytest.approx(float(m.gust_response(np.array(tau))[0] * m.drag_rate[0]), rel=0.05)
+
+
+def test_the_gust_rate_is_the_derivative_of_the_disturbance():
+    px4 = VehicleModel.from_dict(yaml.safe_load((CONF / "vehicle" / "px4_sihsim_quadx.yaml").read_text()))
+    for m in (VehicleModel(), px4):
+        u = np.array([3.0, -4.0, 0.5])
+        numeric = [(m.disturbance(u + h)[i] - m.disturbance(u - h)[i]) / 2e-6 for i, h in enumerate(np.eye(3) * 1e-6)]
+        rate = m.gust_rate(u)
+        np.testing.assert_allclose(rate[:2], numeric[:2], rtol=1e-6)  # z adds the lift's cross terms, not along z
+        assert rate[2] == pytest.approx(numeric[2], rel=1e-6)
 
 
 def _uniform_case(shape=(20, 8, 8), wind=(4.0, 0.0, 0.0)):
@@ -146,7 +183,7 @@ def test_gust_and_contact_terms_are_their_closed_forms_beside_a_wall():
     contact = c.contact_weight_m_s * np.exp(-0.5 * (clearance / c.contact_width_m) ** 2) / v
     length = np.minimum(KAPPA * np.maximum(np.minimum(height, wall), dx / 2), ESCUDIER_CAP * shape[2] * dx)
     tau = length / (4.0 + math.sqrt(k0))  # Taylor: the eddy passes at the mean speed plus its own
-    gust = c.gust * np.linalg.norm(m.gust_gain(tau), axis=0) * math.sqrt(2 * k0 / 3) / v
+    gust = c.gust * np.linalg.norm(m.gust_response(tau) * m.drag_rate[:, None, None], axis=0) * math.sqrt(2 * k0 / 3) / v
     for j in range(shape[1]):  # nothing varies across the wind
         np.testing.assert_allclose(vc.terms["contact"][3:, j, :], contact, rtol=1e-6, atol=1e-15)
         np.testing.assert_allclose(vc.terms["gust"][3:, j, :], gust, rtol=1e-6)
@@ -159,12 +196,16 @@ def test_gust_and_contact_terms_are_their_closed_forms_beside_a_wall():
     [
         ({"mass_kg": 0.0}, "mass_kg must be > 0, got 0.0"),
         ({"mass_kg": -0.03}, "mass_kg must be > 0, got -0.03"),
-        ({"rotor_drag": 0.0}, "rotor_drag must be > 0, got 0.0"),
+        ({"rotor_drag": -1e-6}, "rotor_drag must be >= 0, got -1e-06"),
+        ({"rotor_speed_max": 1000.0}, "cannot fly: its rotors at full speed lift 0.162 N"),
+        ({"rotor_directions": (1, 1, 0, -1)}, r"rotor_directions must be 4 signs \+1 or -1"),
+        ({"num_rotors": 6}, "4 rotor positions for num_rotors = 6"),
         ({"inflow_drag": -1e-6}, "inflow_drag must be >= 0, got -1e-06"),
         ({"ki": (4.0, 0.0, 8.0)}, r"ki \(the position loop's bandwidth, x, y, z\) must be a finite number > 0 or three of them, got \(4.0, 0.0"),
         ({"kp": -1.0}, r"kp \(the position loop's bandwidth"),
         ({"ki": (40.0, 40.0, 8.0)}, "position loop is unstable on x"),
         ({"num_rotors": 0}, "num_rotors must be >= 1, got 0"),
+        ({"inertia_kg_m2": (1e-5, 0.0, 1e-5)}, r"inertia_kg_m2 \(x, y, z\) must be"),
     ],
 )
 def test_a_bad_vehicle_is_a_clear_one_line_error(change, message):

@@ -206,11 +206,27 @@ def test_the_backend_pickles_for_worker_processes(scenario1_flow):
         ({"landing_speed_m_s": 0.0}, "landing_speed_m_s"),
         ({"tracking_lost_at_s": -0.5}, "tracking_lost_at_s"),
         ({"length_scale_m": -1.0}, "length_scale_m"),
+        ({"perturbation": {"mass": 0.0}}, r"the mass perturbation of vehicle 'crazyflie_brushless' \(a factor\) must be > 0"),
+        ({"perturbation": {"drag": -0.3}}, r"drag perturbation .* must be >= 0, got -0.3"),
+        ({"perturbation": {"mass": 5.0}}, "cannot fly: its rotors at full speed lift"),
+        ({"perturbation": {"inertia": 2.0}}, r"unknown perturbation \['inertia'\]"),
+        ({"vehicle": {"mass_kg": -1.0}}, "mass_kg must be > 0"),
     ],
 )
 def test_bad_options_are_refused(scenario1_flow, options, message):
     with pytest.raises(FlightError, match=message):
         _backend(scenario1_flow, **options)
+
+
+def test_a_perturbed_body_flies_under_the_nominal_controller(scenario1_flow, short_plan):
+    nominal = _backend(scenario1_flow, engine="compiled").fly(short_plan, seed=3)
+    again = _backend(scenario1_flow, engine="compiled", perturbation={"mass": 1.0, "drag": 1.0}).fly(short_plan, seed=3)
+    np.testing.assert_array_equal(again.position, nominal.position)
+    heavy = _backend(scenario1_flow, engine="compiled", perturbation={"mass": 1.1, "drag": 1.3}).fly(short_plan, seed=3)
+    assert heavy.meta["perturbation"] == {"mass": 1.1, "drag": 1.3} and heavy.meta["vehicle"] == "crazyflie_brushless"
+    gap = np.linalg.norm(heavy.position - nominal.position, axis=1)
+    assert 1e-3 < gap.max() < 0.3  # another body, the same controller: it flies the plan, differently
+    assert heavy.completed
 
 
 def test_bad_grids_and_seeds_are_refused(scenario1_flow, short_plan):

@@ -97,13 +97,28 @@ def _positive(owner: str, name: str, value: Any, *, strict: bool = True) -> floa
     return check_number(value, f"{owner} {name}", minimum=0, strict=strict)
 
 
+#: The Crazyflie 2.1 Brushless's rotors (rotorpy ``crazyfliebrushless_params``): arm 0.043 m on the diagonals.
+_BRUSHLESS_ARM = 0.043 * 0.70710678118  # rotorpy writes the diagonal so
+_BRUSHLESS_ROTORS = ((_BRUSHLESS_ARM, _BRUSHLESS_ARM, 0.0), (_BRUSHLESS_ARM, -_BRUSHLESS_ARM, 0.0),
+                     (-_BRUSHLESS_ARM, -_BRUSHLESS_ARM, 0.0), (-_BRUSHLESS_ARM, _BRUSHLESS_ARM, 0.0))
+#: Smallest thrust-to-weight ratio a vehicle must have: the rotors at full speed lift this much more than its weight.
+MIN_THRUST_TO_WEIGHT = 1.2
+
+
+def _triple(owner: str, name: str, value: Any, *, strict: bool) -> tuple[float, float, float]:
+    return check_vector(value, f"{owner} {name} (x, y, z)", minimum=0, strict=strict, broadcast=True)
+
+
 @dataclass(frozen=True)
 class VehicleModel:
-    """What the challenge needs to know about a multirotor and its position controller (SI units).
+    """A multirotor and its position controller in SI units: what the planner knows of the vehicle it plans for.
 
     The defaults are rotorpy's Crazyflie 2.1 Brushless (``crazyfliebrushless_params``) with
-    rotorpy's ``SE3Control`` position gains and the simulator's position integral
-    (:data:`windplan.flight.sim.DEFAULT_KI`); ``conf/vehicle/`` holds them and other vehicles.
+    rotorpy's ``SE3Control`` gains and the simulator's position integral; ``conf/vehicle/`` holds
+    them and other vehicles. The challenge uses the aerodynamic and loop parameters (module
+    docstring); the compensation's rollout (:mod:`windplan.planning.compensation`) and the
+    simulator (:class:`windplan.flight.sim.SimBackend`) fly the whole rigid body
+    (:meth:`multirotor_params`, rotorpy's parameter dictionary).
 
     Attributes
     ----------
@@ -112,22 +127,43 @@ class VehicleModel:
     mass_kg
         Mass [kg] (> 0).
     num_rotors
-        Number of rotors (>= 1).
+        Number of rotors (>= 1, the length of ``rotor_positions_m``).
     thrust_coefficient
         ``k_eta`` [N/(rad/s)^2]: thrust ``k_eta omega^2`` per rotor (> 0).
     rotor_drag
-        ``k_d`` [N/(rad m/s) = kg/rad]: in-plane rotor drag (H force) ``-k_d omega v_air`` per rotor (> 0).
+        ``k_d`` [N/(rad m/s) = kg/rad]: in-plane rotor drag (H force) ``-k_d omega v_air`` per rotor (>= 0).
     inflow_drag
         ``k_z`` [kg/rad]: the same along the rotor axis (>= 0).
     translational_lift
         ``k_h`` [kg/m]: extra thrust ``k_h |v_air,xy|^2`` per rotor (>= 0).
+    parasitic_drag
+        ``(c_Dx, c_Dy, c_Dz)`` [N/(m/s)^2]: the frame's drag ``-|v_air| c_D v_air`` in the body frame (>= 0).
     kp, kd, ki
         Position-loop gains per axis (x, y, z): [1/s^2], [1/s], [1/s^3] (> 0; ``ki`` below
         ``kp (kd + D)`` for a stable loop).
+    integral_limit_m_s2
+        Anti-windup clamp [m/s^2] (x, y, z) of the position integral's acceleration (> 0).
+    kp_att, kd_att
+        Attitude gains of rotorpy's ``SE3Control`` [1/s^2], [1/s] (> 0).
     radius_m
         Radius of the prop guards [m] (> 0): a touch is the rim reaching a building.
     foot_m
         Lowest point below the rotor plane [m] (>= 0), for the floor.
+    inertia_kg_m2
+        Principal moments of inertia ``(Ixx, Iyy, Izz)`` [kg m^2] (> 0).
+    rotor_positions_m
+        Rotor hubs ``((x, y, z), ...)`` [m] in the body frame.
+    rotor_directions
+        Spin sign of each rotor (+1 or -1): the sign of its yaw moment.
+    yaw_moment_coefficient
+        ``k_m`` [N m/(rad/s)^2] (> 0).
+    flapping_coefficient
+        ``k_flap`` [N m/(rad m/s)] (>= 0).
+    motor_time_constant_s
+        ``tau_m`` [s] of the rotors' first-order response (> 0).
+    rotor_speed_min, rotor_speed_max
+        Rotor speed limits [rad/s] (0 <= min < max; the rotors at ``max`` lift at least
+        :data:`MIN_THRUST_TO_WEIGHT` times the weight).
     """
 
     name: str = "crazyflie_brushless"
@@ -137,23 +173,57 @@ class VehicleModel:
     rotor_drag: float = 5.09e-06
     inflow_drag: float = 1.19e-05
     translational_lift: float = 1.11e-03
+    parasitic_drag: tuple[float, float, float] = (0.0, 0.0, 0.0)
     kp: tuple[float, float, float] = (6.5, 6.5, 15.0)
     kd: tuple[float, float, float] = (4.0, 4.0, 9.0)
     ki: tuple[float, float, float] = (4.0, 4.0, 8.0)
+    integral_limit_m_s2: tuple[float, float, float] = (6.0, 6.0, 4.0)
+    kp_att: float = 3264.54
+    kd_att: float = 361.58
     radius_m: float = 0.08
     foot_m: float = 0.03
+    inertia_kg_m2: tuple[float, float, float] = (3.3e-5, 3.6e-5, 5.9e-5)
+    rotor_positions_m: tuple[tuple[float, float, float], ...] = _BRUSHLESS_ROTORS
+    rotor_directions: tuple[int, ...] = (1, -1, 1, -1)
+    yaw_moment_coefficient: float = 7.8e-10
+    flapping_coefficient: float = 0.0
+    motor_time_constant_s: float = 0.05
+    rotor_speed_min: float = 0.0
+    rotor_speed_max: float = 3100.0
 
     def __post_init__(self) -> None:
         owner = f"vehicle {self.name!r}"
-        for name in ("mass_kg", "thrust_coefficient", "rotor_drag", "radius_m"):
+        for name in ("mass_kg", "thrust_coefficient", "radius_m", "kp_att", "kd_att", "yaw_moment_coefficient",
+                     "motor_time_constant_s", "rotor_speed_max"):
             object.__setattr__(self, name, _positive(owner, name, getattr(self, name)))
-        for name in ("inflow_drag", "translational_lift", "foot_m"):
+        for name in ("rotor_drag", "inflow_drag", "translational_lift", "foot_m", "flapping_coefficient",
+                     "rotor_speed_min"):
             object.__setattr__(self, name, _positive(owner, name, getattr(self, name), strict=False))
         object.__setattr__(self, "num_rotors", check_number(self.num_rotors, f"{owner} num_rotors", minimum=1,
                                                             integer=True))
         for name in ("kp", "kd", "ki"):
             object.__setattr__(self, name, check_vector(getattr(self, name), f"{owner} {name} (the position loop's "
                                                         f"bandwidth, x, y, z)", minimum=0, strict=True, broadcast=True))
+        object.__setattr__(self, "parasitic_drag", _triple(owner, "parasitic_drag", self.parasitic_drag, strict=False))
+        object.__setattr__(self, "integral_limit_m_s2", _triple(owner, "integral_limit_m_s2",
+                                                                self.integral_limit_m_s2, strict=True))
+        object.__setattr__(self, "inertia_kg_m2", _triple(owner, "inertia_kg_m2", self.inertia_kg_m2, strict=True))
+        rotors = tuple(check_vector(p, f"{owner} rotor position [m]") for p in self.rotor_positions_m)
+        if len(rotors) != self.num_rotors:
+            raise ValueError(f"{owner}: {len(rotors)} rotor positions for num_rotors = {self.num_rotors}")
+        object.__setattr__(self, "rotor_positions_m", rotors)
+        spins = tuple(int(d) if d in (1, -1) and not isinstance(d, bool) else 0 for d in self.rotor_directions)
+        if len(spins) != self.num_rotors or 0 in spins:
+            raise ValueError(f"{owner}: rotor_directions must be {self.num_rotors} signs +1 or -1, got "
+                             f"{list(self.rotor_directions)}")
+        object.__setattr__(self, "rotor_directions", spins)
+        if self.rotor_speed_min >= self.rotor_speed_max:
+            raise ValueError(f"{owner}: rotor_speed_min ({self.rotor_speed_min:g}) must be below rotor_speed_max "
+                             f"({self.rotor_speed_max:g}) rad/s")
+        lift = self.num_rotors * self.thrust_coefficient * self.rotor_speed_max ** 2
+        if lift < MIN_THRUST_TO_WEIGHT * self.mass_kg * GRAVITY:
+            raise ValueError(f"{owner} cannot fly: its rotors at full speed lift {lift:.3g} N, less than "
+                             f"{MIN_THRUST_TO_WEIGHT:g} times its weight ({self.mass_kg * GRAVITY:.3g} N)")
         damping = np.asarray(self.kd) + self.drag_rate
         unstable = np.asarray(self.ki) >= np.asarray(self.kp) * damping
         if unstable.any():
@@ -164,11 +234,20 @@ class VehicleModel:
 
     @classmethod
     def from_rotorpy(cls, params: dict[str, Any], name: str, **controller: Any) -> VehicleModel:
-        """A model from a rotorpy ``quad_params`` dict (mass, k_eta, k_d, k_z, k_h, num_rotors); the
-        controller gains, radius and foot come from ``controller`` or the defaults."""
+        """A model from a rotorpy ``quad_params`` dict (inertia, rotors, aerodynamics, motors, attitude gains);
+        the position gains, integral, radius and foot come from ``controller`` or the defaults."""
+        rotors = tuple(tuple(float(v) for v in params["rotor_pos"][key]) for key in params["rotor_pos"])
         return cls(name=name, mass_kg=params["mass"], num_rotors=int(params["num_rotors"]),
-                   thrust_coefficient=params["k_eta"], rotor_drag=params["k_d"], inflow_drag=params.get("k_z", 0.0),
-                   translational_lift=params.get("k_h", 0.0), **controller)
+                   thrust_coefficient=params["k_eta"], rotor_drag=params.get("k_d", 0.0),
+                   inflow_drag=params.get("k_z", 0.0), translational_lift=params.get("k_h", 0.0),
+                   parasitic_drag=(params.get("c_Dx", 0.0), params.get("c_Dy", 0.0), params.get("c_Dz", 0.0)),
+                   kp_att=params.get("kp_att", ROTORPY_ATTITUDE_GAINS[0]),
+                   kd_att=params.get("kd_att", ROTORPY_ATTITUDE_GAINS[1]),
+                   inertia_kg_m2=(params["Ixx"], params["Iyy"], params["Izz"]), rotor_positions_m=rotors,
+                   rotor_directions=tuple(int(d) for d in params["rotor_directions"]),
+                   yaw_moment_coefficient=params["k_m"], flapping_coefficient=params.get("k_flap", 0.0),
+                   motor_time_constant_s=params["tau_m"], rotor_speed_min=params["rotor_speed_min"],
+                   rotor_speed_max=params["rotor_speed_max"], **controller)
 
     @classmethod
     def from_dict(cls, spec: dict[str, Any]) -> VehicleModel:
@@ -178,16 +257,54 @@ class VehicleModel:
         if unknown:
             raise ValueError(f"unknown vehicle parameters {unknown}; known: {sorted(known)}")
         values = dict(spec)
-        for name in ("kp", "kd", "ki"):
+        for name in _VECTORS:
             if name in values and np.ndim(values[name]) > 0:
                 values[name] = tuple(float(v) for v in values[name])
+        if "rotor_positions_m" in values:
+            values["rotor_positions_m"] = tuple(tuple(float(v) for v in p) for p in values["rotor_positions_m"])
+        if "rotor_directions" in values:
+            values["rotor_directions"] = tuple(values["rotor_directions"])
         return cls(**values)
 
     def as_dict(self) -> dict[str, Any]:
         out = asdict(self)
-        for name in ("kp", "kd", "ki"):
+        for name in (*_VECTORS, "rotor_directions"):
             out[name] = list(out[name])
+        out["rotor_positions_m"] = [list(p) for p in self.rotor_positions_m]
         return out
+
+    def perturbed(self, mass: float = 1.0, drag: float = 1.0) -> VehicleModel:
+        """The same airframe with its mass (and inertia) times ``mass`` and every drag coefficient (rotor,
+        inflow and frame drag) times ``drag``: a vehicle the planner's model gets wrong.
+
+        Raises
+        ------
+        ValueError
+            A mass factor that is not a finite number > 0, a drag factor that is not one >= 0, or a
+            vehicle that could no longer fly (one line).
+        """
+        m = check_number(mass, f"the mass perturbation of vehicle {self.name!r} (a factor)", minimum=0, strict=True)
+        d = check_number(drag, f"the drag perturbation of vehicle {self.name!r} (a factor)", minimum=0)
+        if (m, d) == (1.0, 1.0):
+            return self
+        return replace(self, mass_kg=self.mass_kg * m, inertia_kg_m2=tuple(i * m for i in self.inertia_kg_m2),
+                       rotor_drag=self.rotor_drag * d, inflow_drag=self.inflow_drag * d,
+                       parasitic_drag=tuple(c * d for c in self.parasitic_drag))
+
+    def multirotor_params(self) -> dict[str, Any]:
+        """rotorpy's ``quad_params`` dictionary of this vehicle (what ``Multirotor`` and ``SE3Control`` take)."""
+        ixx, iyy, izz = self.inertia_kg_m2
+        cx, cy, cz = self.parasitic_drag
+        return {"mass": self.mass_kg, "Ixx": ixx, "Iyy": iyy, "Izz": izz, "Ixy": 0.0, "Ixz": 0.0, "Iyz": 0.0,
+                "num_rotors": self.num_rotors,
+                "rotor_pos": {f"r{i + 1}": np.asarray(p, float) for i, p in enumerate(self.rotor_positions_m)},
+                "rotor_directions": np.asarray(self.rotor_directions, float), "rI": np.zeros(3),
+                "c_Dx": cx, "c_Dy": cy, "c_Dz": cz, "k_eta": self.thrust_coefficient,
+                "k_m": self.yaw_moment_coefficient, "k_d": self.rotor_drag, "k_z": self.inflow_drag,
+                "k_h": self.translational_lift, "k_flap": self.flapping_coefficient,
+                "tau_m": self.motor_time_constant_s, "rotor_speed_min": self.rotor_speed_min,
+                "rotor_speed_max": self.rotor_speed_max, "motor_noise_std": 0.0, "kp_att": self.kp_att,
+                "kd_att": self.kd_att}
 
     # --- derived physics ----------------------------------------------------------------------
     @property
@@ -197,7 +314,7 @@ class VehicleModel:
 
     @property
     def drag_rate(self) -> np.ndarray:
-        """``(D_h, D_h, D_z)`` [1/s]: drag acceleration per m/s of airspeed at hover (see the module docstring)."""
+        """``(D_h, D_h, D_z)`` [1/s]: rotor drag acceleration per m/s of airspeed at hover (module docstring)."""
         per = self.num_rotors * self.hover_rotor_speed / self.mass_kg
         return np.array([self.rotor_drag, self.rotor_drag, self.inflow_drag]) * per
 
@@ -208,12 +325,27 @@ class VehicleModel:
 
     def disturbance(self, velocity: np.ndarray) -> np.ndarray:
         """Aerodynamic acceleration ``a(u)`` [m/s^2] of the vehicle at rest in the wind ``velocity``
-        ``(3, ...)`` [m/s]: shape ``(3, ...)``."""
+        ``(3, ...)`` [m/s]: shape ``(3, ...)`` (rotor drag, translational lift and the frame's drag)."""
         u = np.asarray(velocity, float)
-        d = self.drag_rate.reshape((3,) + (1,) * (u.ndim - 1))
-        a = d * u
+        shape = (3,) + (1,) * (u.ndim - 1)
+        a = self.drag_rate.reshape(shape) * u
         a[2] = a[2] + self.lift_rate * (u[0] ** 2 + u[1] ** 2)
+        if any(self.parasitic_drag):
+            a = a + np.asarray(self.parasitic_drag).reshape(shape) / self.mass_kg * np.linalg.norm(u, axis=0) * u
         return a
+
+    def gust_rate(self, velocity: np.ndarray) -> np.ndarray:
+        """``(3, ...)`` [1/s]: the acceleration per m/s of a small gust in the wind ``velocity`` ``(3, ...)``,
+        the derivative of :meth:`disturbance` along each axis (rotor drag, plus the frame's quadratic drag:
+        ``c (|u| + u_i^2 / |u|) / m``)."""
+        u = np.asarray(velocity, float)
+        shape = (3,) + (1,) * (u.ndim - 1)
+        rate = np.broadcast_to(self.drag_rate.reshape(shape), u.shape).copy()
+        if any(self.parasitic_drag):
+            speed = np.linalg.norm(u, axis=0)
+            along = np.divide(u**2, speed, out=np.zeros_like(u), where=speed > 0)
+            rate += np.asarray(self.parasitic_drag).reshape(shape) / self.mass_kg * (speed + along)
+        return rate
 
     def loop_polynomials(self) -> np.ndarray:
         """``(3, 4)`` coefficients ``[1, kd + D, kp, ki]`` of ``P(s)`` per axis (highest power first)."""
@@ -228,9 +360,10 @@ class VehicleModel:
         _, a2, a1, a0 = self.loop_polynomials().T
         return np.sqrt(np.maximum(a1**2 - 2.0 * a2 * a0, 0.0)) / a0
 
-    def gust_gain(self, tau: np.ndarray) -> np.ndarray:
-        """``(3, ...)``: rms tracking error [m] per m/s of gust standard deviation, for OU gusts of
-        correlation time ``tau`` [s] (any shape): ``D sqrt(int |j w / P(j w)|^2 S_tau(w) dw / 2 pi)``."""
+    def gust_response(self, tau: np.ndarray) -> np.ndarray:
+        """``(3, ...)`` [m s]: rms tracking error per m/s^2 of OU acceleration noise of unit variance and
+        correlation time ``tau`` [s] (any shape): ``sqrt(int |j w / P(j w)|^2 S_tau(w) dw / 2 pi)``;
+        times :meth:`gust_rate` and the gusts' standard deviation it is the rms error [m]."""
         t = np.asarray(tau, float)
         grid = np.geomspace(1e-4, 1e2, 64)  # [s]: interpolate in log tau
         w = np.geomspace(1e-4, 1e4, 4000)  # [rad/s]
@@ -238,10 +371,14 @@ class VehicleModel:
         for i, poly in enumerate(self.loop_polynomials()):
             h2 = np.abs(1j * w / np.polyval(poly, 1j * w)) ** 2
             spectrum = 2.0 * grid[:, None] / (1.0 + (w[None, :] * grid[:, None]) ** 2)
-            var = np.trapezoid(h2[None, :] * spectrum, w, axis=1) / np.pi  # both signs of w
-            table = self.drag_rate[i] * np.sqrt(var)
+            table = np.sqrt(np.trapezoid(h2[None, :] * spectrum, w, axis=1) / np.pi)  # both signs of w
             out[i] = np.interp(np.log(np.clip(t, grid[0], grid[-1])), np.log(grid), table)
         return out
+
+
+#: rotorpy ``SE3Control``'s attitude gains when a parameter file gives none (``kp_att``, ``kd_att``).
+ROTORPY_ATTITUDE_GAINS = (310.0, 57.0)
+_VECTORS = ("kp", "kd", "ki", "parasitic_drag", "integral_limit_m_s2", "inertia_kg_m2")
 
 
 @dataclass(frozen=True)
@@ -410,7 +547,7 @@ def vehicle_challenge(
     tau = eddy_time_scale(mixing_length(height, sdf, dx, ESCUDIER_CAP * occ.shape[2] * dx),
                           np.linalg.norm(u, axis=0), kk)
     sigma_u = np.sqrt(2.0 * np.maximum(kk, 0.0) / 3.0)
-    gust = c.gust * np.linalg.norm(vehicle.gust_gain(tau), axis=0) * sigma_u / v
+    gust = c.gust * np.linalg.norm(vehicle.gust_response(tau) * vehicle.gust_rate(u), axis=0) * sigma_u / v
 
     clearance = np.maximum(np.minimum(sdf - vehicle.radius_m, height - vehicle.foot_m), 0.0)
     contact = c.contact_weight_m_s * np.exp(-0.5 * (clearance / c.contact_width_m) ** 2) / v

@@ -1,4 +1,4 @@
-"""The ``sim`` backend: a Crazyflie 2.1 Brushless in rotorpy, flying a plan through the CFD wind.
+"""The ``sim`` backend: a multirotor in rotorpy (the Crazyflie 2.1 Brushless by default), flying a plan through the CFD wind.
 
 One flight (:meth:`SimBackend.fly`)
 
@@ -7,6 +7,12 @@ One flight (:meth:`SimBackend.fly`)
    :class:`~windplan.flight.errors.FlightError` and nothing flies. The vehicle flies the plan's
    :attr:`~windplan.planning.Plan.reference`: its Poly4D pieces when it has them, as a
    Crazyflie's high-level commander does, else its (wind-compensated) command or the spline.
+   The vehicle is a :class:`~windplan.challenge.vehicle.VehicleModel` (``conf/vehicle``): its
+   rigid body, rotors and aerodynamics (:meth:`~windplan.challenge.vehicle.VehicleModel.multirotor_params`)
+   and its controller. With a ``perturbation`` the flown body is
+   :meth:`~windplan.challenge.vehicle.VehicleModel.perturbed` (mass and drag off the nominal) while
+   its controller keeps the nominal values, as firmware tuned for the nominal vehicle would: a
+   vehicle the planner's model gets wrong.
 2. The vehicle starts at rest at the plan's start with hover rotor speeds and hovers there
    in the wind for ``settle_s`` (real flights hover before starting; the position integral
    takes up the steady drag), at negative times; ``t = 0`` is the start of the trajectory.
@@ -46,11 +52,13 @@ from __future__ import annotations
 import copy
 import math
 import time
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from windplan.challenge.vehicle import VehicleModel
 from windplan.checks import check_number, check_vector
 from windplan.conventions import GRAVITY
 from windplan.flight.backend import log_clock, resample, resample_attitude
@@ -63,16 +71,6 @@ from windplan.planning import ClearanceChecker, Plan
 
 INSTALL_HINT = 'pip install -e ".[flight]"'
 
-#: Crazyflie 2.1 Brushless: arm 0.043 m (rotorpy's params) + 55 mm propeller radius 0.0275 m
-#: + about 1 cm of prop guard beyond the tips.
-DEFAULT_VEHICLE_RADIUS_M = 0.08
-#: Rotor plane above the lowest point (battery, legs) of a Crazyflie standing on the floor.
-DEFAULT_FOOT_M = 0.03
-#: Position integral gain [1/s^3] (x, y, z), acceleration per metre-second of error.
-DEFAULT_KI = (4.0, 4.0, 8.0)
-#: Largest integral acceleration [m/s^2] (x, y, z): anti-windup clamp. Steady rotor drag at
-#: 5 m/s is about 3.8 m/s^2 horizontally and translational lift about 2.5 m/s^2 up.
-DEFAULT_INTEGRAL_LIMIT = (6.0, 6.0, 4.0)
 #: Hysteresis [m]: a touch ends when every point of the vehicle is this far clear again.
 CONTACT_RELEASE_M = 0.005
 #: Seconds a landing may overrun its expected duration before a ``timeout`` event ends it.
@@ -87,14 +85,13 @@ LANDING_ACCELERATION_M_S2 = 1.0
 
 
 def _rotorpy() -> dict[str, Any]:
-    """rotorpy's vehicle, controller and Crazyflie 2.1 Brushless parameters, or a FlightError with the install hint."""
+    """rotorpy's vehicle and controller classes, or a FlightError with the install hint."""
     try:
         from rotorpy.controllers.quadrotor_control import SE3Control
-        from rotorpy.vehicles.crazyfliebrushless_params import quad_params
         from rotorpy.vehicles.multirotor import Multirotor
     except ImportError as exc:
         raise FlightError(f"the sim backend needs rotorpy (the flight extra): {INSTALL_HINT} ({exc})") from exc
-    return {"Multirotor": Multirotor, "SE3Control": SE3Control, "quad_params": quad_params}
+    return {"Multirotor": Multirotor, "SE3Control": SE3Control}
 
 
 def _number(name: str, value: Any, *, strict: bool = False) -> float:
@@ -104,6 +101,23 @@ def _number(name: str, value: Any, *, strict: bool = False) -> float:
 
 def _vector3(name: str, value: Any) -> np.ndarray:
     return np.array(check_vector(value, name, minimum=0, broadcast=True, error=FlightError))
+
+
+def flown_vehicle(vehicle: VehicleModel | Mapping[str, Any] | None, perturbation: Mapping[str, float] | None
+                  ) -> tuple[VehicleModel, VehicleModel, dict[str, float]]:
+    """The nominal vehicle, the flown one (perturbed) and the perturbation as plain data; FlightError names a bad one."""
+    try:
+        nominal = vehicle if isinstance(vehicle, VehicleModel) else (
+            VehicleModel() if vehicle is None else VehicleModel.from_dict(dict(vehicle)))
+        given = dict(perturbation or {})
+        unknown = sorted(set(given) - {"mass", "drag"})
+        if unknown:
+            raise ValueError(f"unknown perturbation {unknown}: give mass and/or drag factors")
+        factors = {"mass": given.get("mass", 1.0), "drag": given.get("drag", 1.0)}
+        flown = nominal.perturbed(**factors)
+    except (TypeError, ValueError) as exc:
+        raise FlightError(str(exc)) from None
+    return nominal, flown, {k: float(v) for k, v in factors.items()}
 
 
 class IntegralSE3Control:
@@ -216,7 +230,7 @@ class ContactMonitor:
 
 
 class SimBackend:
-    """Flies plans with rotorpy's Crazyflie 2.1 Brushless in a CFD wind (see the module docstring).
+    """Flies plans with a rotorpy multirotor in a CFD wind (see the module docstring).
 
     Parameters
     ----------
@@ -235,15 +249,21 @@ class SimBackend:
         False flies in the mean field only.
     length_scale_m, max_length_scale_m
         Turbulence length scale options of :class:`~windplan.flight.wind.CfdWind`.
+    vehicle
+        The vehicle flown (:class:`~windplan.challenge.vehicle.VehicleModel`, or its ``conf/vehicle``
+        entry as a dict); None: the Crazyflie 2.1 Brushless.
+    perturbation
+        ``{"mass": factor, "drag": factor}`` (either may be missing): the flown body's mass and
+        drag are the vehicle's times these, its controller the nominal one; None: the vehicle itself.
     vehicle_radius_m
-        Prop-guard radius [m] for contacts (0.08: see :data:`DEFAULT_VEHICLE_RADIUS_M`).
+        Prop-guard radius [m] for contacts; None: the vehicle's ``radius_m``.
     foot_m
-        Depth [m] of the vehicle's lowest point below its rotor plane (0.03).
+        Depth [m] of the vehicle's lowest point below its rotor plane; None: the vehicle's ``foot_m``.
     position_ki
         Position integral gain [1/s^3], one or (x, y, z); 0 switches it off (rotorpy's plain
-        ``SE3Control``). See :class:`IntegralSE3Control`.
+        ``SE3Control``); None: the vehicle's ``ki``. See :class:`IntegralSE3Control`.
     integral_limit_m_s2
-        Anti-windup clamp of the integral acceleration [m/s^2], one or (x, y, z).
+        Anti-windup clamp of the integral acceleration [m/s^2], one or (x, y, z); None: the vehicle's.
     settle_s
         Hover [s] at the start before the trajectory (2.0). The vehicle starts in the hover
         equilibrium of the mean wind there (attitude, rotor speeds, integral), so the settle
@@ -279,10 +299,12 @@ class SimBackend:
         turbulence: bool = True,
         length_scale_m: float | None = None,
         max_length_scale_m: float | None = None,
-        vehicle_radius_m: float = DEFAULT_VEHICLE_RADIUS_M,
-        foot_m: float = DEFAULT_FOOT_M,
-        position_ki: float | tuple[float, float, float] = DEFAULT_KI,
-        integral_limit_m_s2: float | tuple[float, float, float] = DEFAULT_INTEGRAL_LIMIT,
+        vehicle: VehicleModel | Mapping[str, Any] | None = None,
+        perturbation: Mapping[str, float] | None = None,
+        vehicle_radius_m: float | None = None,
+        foot_m: float | None = None,
+        position_ki: float | tuple[float, float, float] | None = None,
+        integral_limit_m_s2: float | tuple[float, float, float] | None = None,
         settle_s: float = 2.0,
         geofence_margin_m: float = DEFAULT_MARGIN_M,
         landing_speed_m_s: float = 0.3,
@@ -295,10 +317,14 @@ class SimBackend:
         if self.log_rate_hz > self.sim_rate_hz:
             raise FlightError(f"log_rate_hz ({self.log_rate_hz}) must not exceed sim_rate_hz ({self.sim_rate_hz}): "
                               "the log would hold interpolated, not simulated, samples")
-        self.vehicle_radius_m = _number("vehicle_radius_m", vehicle_radius_m, strict=True)
-        self.foot_m = _number("foot_m", foot_m)
-        self.position_ki = _vector3("position_ki", position_ki)
-        self.integral_limit = _vector3("integral_limit_m_s2", integral_limit_m_s2)
+        self.vehicle, self.flown, self.perturbation = flown_vehicle(vehicle, perturbation)
+        v = self.vehicle
+        self.vehicle_radius_m = _number("vehicle_radius_m", v.radius_m if vehicle_radius_m is None else vehicle_radius_m,
+                                        strict=True)
+        self.foot_m = _number("foot_m", v.foot_m if foot_m is None else foot_m)
+        self.position_ki = _vector3("position_ki", v.ki if position_ki is None else position_ki)
+        self.integral_limit = _vector3("integral_limit_m_s2", v.integral_limit_m_s2 if integral_limit_m_s2 is None
+                                       else integral_limit_m_s2)
         self.settle_s = _number("settle_s", settle_s)
         self.geofence_margin_m = _number("geofence_margin_m", geofence_margin_m)
         self.landing_speed_m_s = _number("landing_speed_m_s", landing_speed_m_s, strict=True)
@@ -315,11 +341,12 @@ class SimBackend:
 
     # --- one flight ---------------------------------------------------------------------------
     def _vehicle(self, start: np.ndarray) -> tuple[Any, dict[str, np.ndarray], IntegralSE3Control]:
-        params = copy.deepcopy(self._rp["quad_params"])
-        hover = math.sqrt(params["mass"] * GRAVITY / (params["num_rotors"] * params["k_eta"]))
+        """The flown body, its start state and the controller (tuned for the nominal vehicle)."""
+        params = self.flown.multirotor_params()
         state = {"x": start.copy(), "v": np.zeros(3), "q": np.array([0.0, 0.0, 0.0, 1.0]), "w": np.zeros(3),
-                 "wind": np.zeros(3), "rotor_speeds": np.full(params["num_rotors"], hover)}
-        se3 = self._rp["SE3Control"](params)
+                 "wind": np.zeros(3), "rotor_speeds": np.full(self.flown.num_rotors, self.flown.hover_rotor_speed)}
+        se3 = self._rp["SE3Control"](self.vehicle.multirotor_params())
+        se3.kp_pos, se3.kd_pos = np.asarray(self.vehicle.kp, float), np.asarray(self.vehicle.kd, float)
         if self.engine == "compiled":
             from windplan.flight.dynamics import CompiledMultirotor, CompiledSE3Control
 
@@ -504,7 +531,7 @@ class SimBackend:
             "backend": self.name, "trial": int(trial), "seed": int(seed),
             "sim_rate_hz": self.sim_rate_hz, "log_rate_hz": self.log_rate_hz, "settle_s": self.settle_s,
             "wind": dict(self.wind.describe(), source=self.wind_source),
-            "vehicle": "Crazyflie 2.1 Brushless (rotorpy crazyfliebrushless_params, aero=True, cmd_motor_speeds)",
+            "vehicle": self.vehicle.name, "perturbation": self.perturbation,
             "vehicle_radius_m": self.vehicle_radius_m, "foot_m": self.foot_m,
             "gains": control.gains(), "geofence": {"lo": list(fence.box.lo), "hi": list(fence.box.hi)},
             "tracking_lost_at_s": self.tracking_lost_at_s, "landing_speed_m_s": self.landing_speed_m_s,

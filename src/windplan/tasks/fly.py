@@ -27,6 +27,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from windplan.cfd.flows import read_flow
 from windplan.challenge import ChallengeWeights, flight_challenge
+from windplan.challenge.vehicle import VehicleModel
 from windplan.errors import plural
 from windplan.flight import FlightBackend, FlightError, FlightLog, Geofence
 from windplan.flight.score import score_flight, summarise
@@ -127,10 +128,11 @@ def scoring_weights(plans: dict[str, Plan]) -> ChallengeWeights:
     raise FlyTaskError("the plans do not record the informed challenge weights to score with; re-plan with plan.py")
 
 
-def make_backend(spec: DictConfig, wind: Wind) -> FlightBackend:
+def make_backend(spec: DictConfig, wind: Wind, vehicle: VehicleModel | None = None) -> FlightBackend:
     """The backend of the ``backend`` config group, built with its ``_target_``.
 
-    A partial target (the simulator) is completed here with the CFD wind the plans meet.
+    A partial target (the simulator) is completed here with the CFD wind the plans meet and the
+    ``vehicle`` they were made for (None: the backend's default).
     Bad options raise FlyTaskError (or the backend's own FlightError) naming them.
     """
     import hydra
@@ -141,7 +143,7 @@ def make_backend(spec: DictConfig, wind: Wind) -> FlightBackend:
         backend = hydra.utils.instantiate(spec)
         if isinstance(backend, functools.partial):
             backend = backend(wind.fields, wind.occupancy, dx=wind.dx, origin=wind.origin,
-                              wind_source=f"cfd: {wind.path}")
+                              wind_source=f"cfd: {wind.path}", vehicle=vehicle)
     except InstantiationException as exc:
         cause = exc.__cause__
         if isinstance(cause, FlightError):
@@ -234,7 +236,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     weights = scoring_weights(plans)
     challenge = flight_challenge(wind.fields[:3], wind.fields[3], wind.occupancy, wind.dx, weights)
     margin = float(cfg.geofence_margin_m)
-    backend = make_backend(cfg.backend, wind)
+    backend = make_backend(cfg.backend, wind, first.provenance.vehicle)
     try:
         for label, plan in plans.items():  # refuse before anything flies
             Geofence.for_plan(plan, margin).check_plan(plan)
