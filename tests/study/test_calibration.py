@@ -33,13 +33,19 @@ def test_the_rule_keeps_the_lowest_displacement_among_candidates_no_slower_and_n
         choose([table[0], table[2]])
 
 
-def test_a_candidate_with_no_completed_pair_is_never_chosen():
-    blown = record(0, 0.10, 0.01)
-    blown["plans"]["vehicle_cfd"]["flights"][0]["completed"] = False
-    row = score_candidate(VehicleCoefficients(), [blown])
-    assert row["missions"] == 0
+def test_a_candidate_that_trips_more_fail_safes_or_spins_more_is_never_chosen():
+    blown = [record(0, 0.10, 0.01), record(1, 0.10, 0.05)]
+    blown[0]["plans"]["vehicle_cfd"]["flights"][0].update(completed=False, fail_safe="geofence")
+    row = score_candidate(VehicleCoefficients(), blown)
+    assert (row["missions"], row["failed"], row["naive_failed"]) == (2, 1, 0)
+    spinning = record(0, 0.10, 0.05)
+    spinning["plans"]["vehicle_cfd"]["flights"][0]["mean_angular_velocity_rad_s"] = 0.14  # 1.4x the naive 0.1
+    fast = score_candidate(VehicleCoefficients(time_weight_m=0.2), [spinning])
+    assert fast["angular_velocity_ratio"] == pytest.approx(1.4)
+    slow = _candidate(0.5, [((0.10, 0.09), (10.0, 10.0), (0, 0))])
+    assert choose([row, fast, slow]) is slow
     with pytest.raises(StudyError):
-        choose([row])
+        choose([row, fast])
 
 
 def test_calibration_flies_every_candidate_and_writes_a_loadable_file(scenario1_config, tmp_path):

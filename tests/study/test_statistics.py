@@ -12,11 +12,8 @@ from windplan.study import bootstrap_mean_ci, markdown, scene_groups, summarise_
 def test_the_summary_is_the_paired_statistics_of_the_missions():
     records = [record(0, 0.10, 0.05), record(1, 0.20, 0.10), record(2, 0.10, 0.12, contacts=(0, 1)),
                record(3, 0.30, 0.15), record(5, 0.07, 0.07)]  # the last: the same path, a tie
-    blown = record(4, 0.01, 0.01)
-    blown["plans"]["naive"]["flights"][0]["completed"] = False  # a fail-safe: not a pair, but counted
-    records.append(blown)
     s = summarise_study(records, {"g": ["a"]})["g"]["vehicle_cfd"]
-    assert (s["failed"], s["naive_failed"], s["refused"]) == (0, 1, 0)
+    assert (s["failed"], s["naive_failed"], s["refused"]) == (0, 0, 0)
     assert s["missions"] == 5 and s["win_rate"] == 0.6 and s["tie_rate"] == 0.2 and s["contacts"] == 1 and s["naive_contacts"] == 0
     assert s["mean_difference_m"] == pytest.approx(np.mean([-0.05, -0.10, 0.02, -0.15, 0.0]))
     assert s["relative_change"] == pytest.approx(0.49 / 0.77 - 1)
@@ -24,6 +21,21 @@ def test_the_summary_is_the_paired_statistics_of_the_missions():
     lo, hi = s["difference_ci95_m"]
     assert -0.15 <= lo < s["mean_difference_m"] < hi <= 0.02
     assert "| g | vehicle_cfd | 5 | 9.80 (15.40) | -36.4 % |" in markdown(summarise_study(records, {"g": ["a"]}))
+
+
+def test_a_fail_safe_is_a_failure_in_the_paired_comparison_not_a_dropped_mission():
+    clean = [record(i, 0.10, 0.08) for i in range(4)]
+    tripped = record(4, 0.12, 0.02)  # the plan tripped the geofence early: low displacement, but it failed
+    tripped["plans"]["vehicle_cfd"]["flights"][0].update(completed=False, fail_safe="geofence", duration_s=2.0)
+    naive_tripped = record(5, 0.40, 0.09)
+    naive_tripped["plans"]["naive"]["flights"][0].update(completed=False, fail_safe="geofence")
+    s = summarise_study([*clean, tripped, naive_tripped], {"g": ["a"]})["g"]["vehicle_cfd"]
+    assert (s["missions"], s["failed"], s["naive_failed"], s["completed_both"]) == (6, 1, 1, 4)
+    assert s["win_rate"] == pytest.approx(5 / 6)  # the failed flight lost its mission; the naive failure won one
+    assert s["mean_difference_m"] == pytest.approx(np.mean([-0.02] * 4 + [-0.10, -0.31]))
+    assert s["flight_time_ratio"] == pytest.approx(1.1)  # over the missions both completed
+    row = [line for line in markdown(summarise_study([*clean, tripped], {"g": ["a"]})).splitlines() if "| g |" in line]
+    assert row[0].endswith("| 1 (0) |")  # fail-safes (naive)
 
 
 def test_the_bootstrap_interval_covers_the_mean_and_shrinks_with_more_data():
@@ -46,8 +58,12 @@ def test_the_surrogate_share_is_stated_only_for_a_cfd_improvement_that_excludes_
     assert summarise_study(mixed, {"g": ["a"]})["g"]["surrogate_keeps"] is None
 
 
-def test_scene_groups_put_the_procedural_scenes_together():
+def test_scene_groups_put_families_and_the_procedural_scenes_together():
     assert scene_groups(["scenario1", "courtyards-tunnel-s1000"]) == {
-        "held-out procedural": ["courtyards-tunnel-s1000"], "all": ["scenario1", "courtyards-tunnel-s1000"],
+        "all": ["scenario1", "courtyards-tunnel-s1000"], "procedural": ["courtyards-tunnel-s1000"],
         "scenario1": ["scenario1"], "courtyards-tunnel-s1000": ["courtyards-tunnel-s1000"]}
     assert list(scene_groups(["scenario1"])) == ["all", "scenario1"]
+    test = ["courtyards-tunnel-s3000", "courtyards-tunnel-s3001", "staggered-tunnel-s3000"]
+    assert list(scene_groups(test)) == ["all", "courtyards", *test]
+    tiles = ["helsinki_centre@386124,6672001@270", "helsinki_centre@386124,6672001@225", "kotka@496956,6711339@270"]
+    assert scene_groups(tiles)["helsinki_centre"] == tiles[:2] and "kotka" not in scene_groups(tiles)

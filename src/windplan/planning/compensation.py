@@ -31,7 +31,7 @@ from windplan.geometry.interpolate import trilinear
 from windplan.geometry.scene import Box
 from windplan.planning.errors import PlanningError
 from windplan.planning.safety import ClearanceChecker
-from windplan.planning.trajectory import Trajectory, inside
+from windplan.planning.trajectory import Trajectory, curve_safety
 
 #: Sample rate [Hz] of the predicted error (the loop's bandwidth is a few rad/s).
 RATE_HZ = 20.0
@@ -96,10 +96,7 @@ def compensated_command(trajectory: Trajectory, wind: np.ndarray, *, dx: float, 
             weight = np.minimum(weight, safety_fade(t, unsafe_t, window))
         cmd = r - weight[:, None] * e
         command = Trajectory(spline=make_interp_spline(t, cmd, k=5, bc_type=(rest, rest)), times=t, waypoints=cmd)
-        times, dense = command.sample(max(command.duration / 2000, dx / 8))
-        ok = checker.safe(dense)
-        if corridor is not None:  # with the trajectory's own tolerance (fit_trajectory: dx / 8)
-            ok &= inside(corridor, dense, dx / 8)
+        times, ok = curve_safety(command, checker, corridor)  # the check fit_trajectory makes of the path
         if bool(np.all(ok)):
             return command, float(weight.mean())
         unsafe_t = np.concatenate([unsafe_t, times[~ok]])

@@ -12,11 +12,13 @@ Construction (:func:`fit_trajectory`):
    stretched uniformly by ``max(v / v_max, sqrt(a / a_max))``. Stretching time leaves the
    curve's shape unchanged (the interpolation problem is invariant under time scaling), so
    the safety check below is unaffected.
-4. Safety: positions are sampled about ``dx / 8`` apart and checked with a
+4. Safety (:func:`curve_safety`, the one check of every curve a plan flies: the trajectory
+   here and the wind-compensated command of :mod:`windplan.planning.compensation`): positions
+   are sampled about ``dx / 8`` metres apart and checked with a
    :class:`~windplan.planning.safety.ClearanceChecker` (radius plus its sampling margin for
    the largest sample spacing, so the clearance holds between samples too) and, when given,
    against a bounding box (the corridor: a flight's geofence is built from it, and an
-   interpolating spline overshoots its waypoints). Where a sample fails, the midpoint of
+   interpolating spline overshoots its waypoints), within ``dx / 8``. Where a sample fails, the midpoint of
    that piece's waypoint segment is inserted and the spline refitted; repeated until every
    sample passes (interpolating splines overshoot between far-apart waypoints; more
    waypoints pull the curve onto the safe polyline) or ``max_rounds`` is reached.
@@ -182,7 +184,27 @@ def inside(box: Box, points: np.ndarray, slack: float) -> np.ndarray:
     return np.all((points >= np.asarray(box.lo) - slack) & (points <= np.asarray(box.hi) + slack), axis=-1)
 
 
-def limits_report(traj: Trajectory, dt: float) -> tuple[float, float]:
+def curve_safety(curve: TimedCurve, checker: ClearanceChecker, bounds: Box | None = None
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """Sample times ``(n,)`` [s] about ``checker.dx / 8`` metres apart along ``curve`` and which of them are safe.
+
+    A sample is safe when it keeps the checker's radius plus
+    :meth:`~windplan.planning.safety.ClearanceChecker.sampling_margin` of the largest spacing
+    between samples (so every point between them keeps the radius) and, with ``bounds``, lies
+    in the box grown by ``dx / 8`` (module docstring, step 4).
+    """
+    v_peak = max(limits_report(curve, curve.duration / 200)[0], 1e-9)
+    n = max(2, math.ceil(curve.duration * v_peak / (checker.dx / 8)) + 1)
+    t = np.linspace(0.0, curve.duration, n)
+    pos = curve.position(t)
+    spacing = float(np.linalg.norm(np.diff(pos, axis=0), axis=1).max())
+    ok = checker.safe(pos, checker.sampling_margin(spacing))
+    if bounds is not None:
+        ok &= inside(bounds, pos, checker.dx / 8)
+    return t, ok
+
+
+def limits_report(traj: TimedCurve, dt: float) -> tuple[float, float]:
     """Largest sampled speed [m/s] and acceleration magnitude [m/s^2] at samples every ``dt`` [s]."""
     n = max(2, math.ceil(traj.duration / dt) + 1)
     t = np.linspace(0.0, traj.duration, n)
@@ -255,14 +277,8 @@ def fit_trajectory(
             traj = traj.stretched(factor * (1.0 + 1e-3))
         if checker is None:
             return traj
-        v_peak = max(limits_report(traj, traj.duration / 200)[0], 1e-9)
-        n = max(2, math.ceil(traj.duration * v_peak / (checker.dx / 8)) + 1)
-        t = np.linspace(0.0, traj.duration, n)
-        pos = traj.position(t)
-        spacing = float(np.linalg.norm(np.diff(pos, axis=0), axis=1).max())
-        bad = ~checker.safe(pos, checker.sampling_margin(spacing))
-        if bounds is not None:
-            bad |= ~inside(bounds, pos, checker.dx / 8)
+        t, ok = curve_safety(traj, checker, bounds)
+        bad = ~ok
         if not bad.any():
             return traj
         pieces = np.unique(np.clip(np.searchsorted(traj.times, t[bad], side="right") - 1, 0, len(wp) - 2))

@@ -4,7 +4,8 @@ A calibration flies vehicle-aware CFD plans of missions on training scenes for e
 set of the challenge's coefficients (:func:`coefficient_grid`) and keeps the set whose flights
 are best by :func:`choose`: the lowest mean displacement relative to the naive plans of the
 same missions, among the candidates that fly at most :data:`MAX_TIME_RATIO` the naive flight
-time with no more contacts. The result is written to ``data/calibration/<vehicle>.json`` with
+time and :data:`MAX_OMEGA_RATIO` its mean angular velocity, with no more contacts and no more
+fail-safes (a fail-safe is a failed mission, :mod:`windplan.study.statistics`). The result is written to ``data/calibration/<vehicle>.json`` with
 the scenes, missions and the score of every candidate. Scenes used here must not be studied
 (:data:`windplan.study.scenes.SCENE_SETS`).
 """
@@ -17,23 +18,24 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from windplan.challenge.spec import ChallengeSpec
 from windplan.challenge.vehicle import Calibration, VehicleCoefficients, VehicleModel
 from windplan.challenge.weights import ChallengeWeights
 from windplan.study.errors import StudyError
 from windplan.study.runner import run_study
 from windplan.study.scenes import SceneConfig
-from windplan.study.statistics import paired_rows
+from windplan.study.statistics import compare, paired_rows
 
 log = logging.getLogger(__name__)
 
 #: The candidate coefficients ``bench/flight_study.py calibrate`` flies (the others stay at their first-principles values).
 GRID = {"smoothing": [0.0, 0.25, 0.5], "time_weight_m": [0.003, 0.01, 0.03], "contact_weight_m_s": [0.0, 0.05, 0.2]}
-#: A calibration candidate may fly at most this much longer than the naive plans.
+#: A calibration candidate may fly at most this much longer than the naive plans ...
 MAX_TIME_RATIO = 1.25
-RULE = f"lowest mean displacement / naive with flight time <= {MAX_TIME_RATIO}x naive and no more contacts"
+#: ... and with at most this much of their mean angular velocity.
+MAX_OMEGA_RATIO = 1.3
+RULE = (f"lowest mean displacement / naive with flight time <= {MAX_TIME_RATIO}x naive, mean |omega| <= "
+        f"{MAX_OMEGA_RATIO}x naive, no more contacts and no more fail-safes")
 
 
 def coefficient_grid(grid: dict[str, Sequence[float]], base: VehicleCoefficients) -> list[VehicleCoefficients]:
@@ -42,27 +44,37 @@ def coefficient_grid(grid: dict[str, Sequence[float]], base: VehicleCoefficients
     return [base.with_(**dict(zip(names, values, strict=True))) for values in itertools.product(*(grid[n] for n in names))]
 
 
-def score_candidate(coefficients: VehicleCoefficients, records: list[dict[str, Any]]) -> dict[str, Any]:
-    """One candidate's row: its flights (``vehicle_cfd`` records paired with their ``naive`` ones) against naive."""
-    rows = paired_rows(records, "vehicle_cfd")
-    if len(rows) == 0:  # no completed pair: NaN ratios, never admissible
+SCORE_KEYS = ("missions", "win_rate", "flight_time_ratio", "angular_velocity_ratio", "contacts", "naive_contacts",
+              "failed", "naive_failed")
+
+
+def score_candidate(coefficients: VehicleCoefficients, records: list[dict[str, Any]],
+                    label: str = "vehicle_cfd") -> dict[str, Any]:
+    """One candidate's row: its flights (``label`` records paired with their ``naive`` ones) against naive."""
+    rows = paired_rows(records, label)
+    if len(rows) == 0:  # nothing flown: NaN ratios, never admissible
         nan = float("nan")
         return {"coefficients": coefficients.as_dict(), "missions": 0, "displacement_ratio": nan, "win_rate": nan,
-                "flight_time_ratio": nan, "contacts": 0, "naive_contacts": 0}
-    return {"coefficients": coefficients.as_dict(), "missions": len(rows),
-            "displacement_ratio": float(rows[:, 1, 0].mean() / rows[:, 0, 0].mean()),
-            "win_rate": float(np.mean(rows[:, 1, 0] < rows[:, 0, 0])),
-            "flight_time_ratio": float(rows[:, 1, 3].mean() / rows[:, 0, 3].mean()),
-            "contacts": int(rows[:, 1, 2].sum()), "naive_contacts": int(rows[:, 0, 2].sum())}
+                "flight_time_ratio": nan, "angular_velocity_ratio": nan, "contacts": 0, "naive_contacts": 0,
+                "failed": 0, "naive_failed": 0}
+    s = compare(rows)
+    return {"coefficients": coefficients.as_dict(), "displacement_ratio": s["relative_change"] + 1.0,
+            **{k: s[k] for k in SCORE_KEYS}}
+
+
+def admissible(row: dict[str, Any]) -> bool:
+    """Whether a candidate's row meets the constraints of :data:`RULE` (NaN ratios never do)."""
+    return bool(row["flight_time_ratio"] <= MAX_TIME_RATIO and row["angular_velocity_ratio"] <= MAX_OMEGA_RATIO
+                and row["contacts"] <= row["naive_contacts"] and row["failed"] <= row["naive_failed"])
 
 
 def choose(table: list[dict[str, Any]]) -> dict[str, Any]:
     """The best row of ``table`` by :data:`RULE`; StudyError when none is admissible."""
-    admissible = [t for t in table if t["flight_time_ratio"] <= MAX_TIME_RATIO and t["contacts"] <= t["naive_contacts"]]
-    if not admissible:
-        raise StudyError(f"no candidate flies within {MAX_TIME_RATIO}x the naive flight time without more contacts; "
-                         f"widen the grid")
-    return min(admissible, key=lambda t: t["displacement_ratio"])
+    candidates = [t for t in table if admissible(t)]
+    if not candidates:
+        raise StudyError(f"no candidate flies within {MAX_TIME_RATIO}x the naive flight time and {MAX_OMEGA_RATIO}x its "
+                         f"angular velocity without more contacts or fail-safes; widen the grid")
+    return min(candidates, key=lambda t: t["displacement_ratio"])
 
 
 def calibrate(scenes: Sequence[SceneConfig], out: Path, *, vehicle: VehicleModel, informed: ChallengeWeights,

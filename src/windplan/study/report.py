@@ -12,38 +12,48 @@ from windplan.study.plans import PLANS
 from windplan.study.statistics import paired_rows
 
 
+HEADER = ("| scenes | plan | missions | mean displacement [cm] (naive) | change | paired diff [cm] (95 % CI) "
+          "| win rate (ties) | mean abs(omega) [rad/s] (naive) | contacts (naive) | flight time [s] (naive) "
+          "| fail-safes (naive) |")
+
+
+def _row(group: str, label: str, s: dict[str, Any]) -> str:
+    lo, hi = s["difference_ci95_m"]
+    return (f"| {group} | {label} | {s['missions']} | {100 * s['mean_displacement_m']:.2f} "
+            f"({100 * s['naive_mean_displacement_m']:.2f}) | {100 * s['relative_change']:+.1f} % "
+            f"| {100 * s['mean_difference_m']:+.2f} ({100 * lo:+.2f}, {100 * hi:+.2f}) | {100 * s['win_rate']:.0f} % "
+            f"({100 * s['tie_rate']:.0f} %) | {s['mean_angular_velocity_rad_s']:.3f} "
+            f"({s['naive_mean_angular_velocity_rad_s']:.3f}) | {s['contacts']} ({s['naive_contacts']}) "
+            f"| {s['mean_flight_time_s']:.1f} ({s['naive_mean_flight_time_s']:.1f}) | {s['failed']} ({s['naive_failed']}) |")
+
+
 def markdown(summary: dict[str, Any]) -> str:
     """The study's tables: paired results per scene group, then the scenarios' default missions."""
-    lines = [("| scenes | plan | missions | mean displacement [cm] (naive) | change | paired diff [cm] (95 % CI) "
-             "| win rate (ties) | mean abs(omega) [rad/s] (naive) | contacts (naive) | flight time [s] (naive) "
-              "| fail-safes (naive) |"),
-             "|---|---|---|---|---|---|---|---|---|---|---|"]
+    lines = [HEADER, "|---|---|---|---|---|---|---|---|---|---|---|"]
+    variants = []
     for group, res in summary.items():
         if group == "default_missions":
             continue
         for label, s in res.items():
             if label == "surrogate_keeps":
                 continue
-            lo, hi = s["difference_ci95_m"]
-            lines.append(
-                f"| {group} | {label} | {s['missions']} | {100 * s['mean_displacement_m']:.2f} "
-                f"({100 * s['naive_mean_displacement_m']:.2f}) | {100 * s['relative_change']:+.1f} % "
-                f"| {100 * s['mean_difference_m']:+.2f} ({100 * lo:+.2f}, {100 * hi:+.2f}) | {100 * s['win_rate']:.0f} % ({100 * s['tie_rate']:.0f} %) "
-                f"| {s['mean_angular_velocity_rad_s']:.3f} ({s['naive_mean_angular_velocity_rad_s']:.3f}) "
-                f"| {s['contacts']} ({s['naive_contacts']}) | {s['mean_flight_time_s']:.1f} "
-                f"({s['naive_mean_flight_time_s']:.1f}) | {s['failed']} ({s['naive_failed']}) |")
+            lines.append(_row(group, label, s))
+            variants += [_row(group, f"{label} ({name})", v) for name, v in s.get("variants", {}).items()]
         if res.get("surrogate_keeps") is not None:
             lines.append(f"| {group} | surrogate keeps | | {100 * res['surrogate_keeps']:.0f} % of the vehicle CFD "
                          f"plans' improvement | | | | | | | |")
+    if variants:
+        lines += ["", "Perturbed vehicles (the same plans, the flown body's mass and drag off the planner's model):", "",
+                  HEADER, "|---|---|---|---|---|---|---|---|---|---|---|", *variants]
     if summary.get("default_missions"):
-        lines += ["", "| scenario default mission | plan | mean displacement [cm] | trials | contacts | naive / plan |",
-                  "|---|---|---|---|---|---|"]
+        lines += ["", "| scenario default mission | plan | mean displacement [cm] | trials (completed) | contacts "
+                  "| naive / plan |", "|---|---|---|---|---|---|"]
         for scene, plans in summary["default_missions"].items():
             naive = plans.get("naive", {}).get("mean_displacement_m")
             for label, s in plans.items():
                 ratio = f"{naive / s['mean_displacement_m']:.2f}" if naive else "-"
                 lines.append(f"| {scene} | {label} | {100 * s['mean_displacement_m']:.2f} ± {100 * s['std_m']:.2f} "
-                             f"| {s['trials']} | {s['contacts']} | {ratio} |")
+                             f"| {s['trials']} ({s.get('completed', s['trials'])}) | {s['contacts']} | {ratio} |")
     return "\n".join(lines)
 
 
