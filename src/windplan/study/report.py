@@ -11,7 +11,6 @@ import numpy as np
 from windplan.study.plans import PLANS
 from windplan.study.statistics import paired_rows
 
-
 HEADER = ("| scenes | plan | missions | mean displacement [cm] (naive) | change | paired diff [cm] (95 % CI) "
           "| win rate (ties) | mean abs(omega) [rad/s] (naive) | contacts (naive) | flight time [s] (naive) "
           "| fail-safes (naive) |")
@@ -46,8 +45,8 @@ def markdown(summary: dict[str, Any]) -> str:
         lines += ["", "Perturbed vehicles (the same plans, the flown body's mass and drag off the planner's model):", "",
                   HEADER, "|---|---|---|---|---|---|---|---|---|---|---|", *variants]
     if summary.get("default_missions"):
-        lines += ["", "| scenario default mission | plan | mean displacement [cm] | trials (completed) | contacts "
-                  "| naive / plan |", "|---|---|---|---|---|---|"]
+        lines += ["", ("| scenario default mission | plan | mean displacement [cm] | trials (completed) | contacts "
+                  "| naive / plan |"), "|---|---|---|---|---|---|"]
         for scene, plans in summary["default_missions"].items():
             naive = plans.get("naive", {}).get("mean_displacement_m")
             for label, s in plans.items():
