@@ -5,6 +5,7 @@
 name: vehicle
 calibration: ${paths.data_dir}/calibration/${vehicle.name}.json
 compensate_wind: true   # command the curve that cancels the tracking error the predicted wind causes (windplan.planning.compensation)
+compensation_model: rollout   # rollout: the nominal vehicle flown in the predicted wind; linear: the linear loop
 coefficients: {}   # overrides of the calibrated ones, e.g. challenge.coefficients.time_weight_m=0.1
 # The paper's weights: the flow-naive plan (w1 = w4 = 0), the no-fly map and fly.py's accumulated-challenge score.
 paper:

@@ -1,7 +1,8 @@
 """Wind pre-compensation (windplan.planning.compensation) flown in the simulator through the shipped
-scenario-1 CFD wind: the loop model predicts the simulator's tracking error (in the wind and in still
-air), the command flies the path closer, fades out only where it would be unsafe, stays safe, and
-round-trips through the plan file."""
+scenario-1 CFD wind: the planner's rollout is the simulator's flight without gusts, the linear loop
+model predicts the simulator's tracking error (in the wind and in still air), the command flies the
+path closer, keeps as much of the correction as is safe, fades out only where it would be unsafe,
+stays safe, and round-trips through the plan file."""
 
 from __future__ import annotations
 
@@ -9,28 +10,92 @@ import numpy as np
 import pytest
 
 from windplan.challenge import ChallengeWeights
+from windplan.challenge.dynamics import Airframe
 from windplan.challenge.vehicle import VehicleModel
 from windplan.flight import Geofence
 from windplan.flight.score import score_flight
 from windplan.flight.sim import SimBackend
 from windplan.geometry import Box
 from windplan.planning import PlanningError, load_plan, plan_flight
-from windplan.planning.compensation import RAMP_S, TAPER_S, predicted_error, safety_fade
+from windplan.planning.compensation import (
+    RAMP_S,
+    TAPER_S,
+    predicted_error,
+    safe_weight,
+    safety_fade,
+    smooth_below,
+)
+from windplan.planning.safety import ClearanceChecker
 
 CORRIDOR = Box((0.5, 0.5, 0.3), (3.5, 2.5, 2.6))  # conf/scenario/scenario1.yaml
 WEIGHTS = ChallengeWeights(sigma_m=0.15)
 START, GOAL = (0.7, 2.0, 0.8), (3.3, 1.0, 0.8)  # scenario 1's default mission
 
 
-def _plan(flow, *, wind=None, corridor=CORRIDOR, poly4d_error_m=0.02):
+def _plan(flow, *, wind=None, corridor=CORRIDOR, poly4d_error_m=0.02, model="rollout"):
     return plan_flight(flow.challenge(), flow.occupancy, START, GOAL, dx=flow.dx, origin=flow.origin,
                        corridor=corridor, clearance_m=0.1, v_max=0.5, a_max=1.0, poly4d_error_m=poly4d_error_m,
-                       weights=WEIGHTS.as_dict(), wind=wind, vehicle=None if wind is None else VehicleModel())
+                       weights=WEIGHTS.as_dict(), wind=wind, vehicle=None if wind is None else VehicleModel(),
+                       compensation_model=model)
 
 
 @pytest.fixture(scope="module")
 def plans(scenario1_flow):
-    return _plan(scenario1_flow), _plan(scenario1_flow, wind=scenario1_flow.fields[:3])
+    return (_plan(scenario1_flow), _plan(scenario1_flow, wind=scenario1_flow.fields[:3]),
+            _plan(scenario1_flow, wind=scenario1_flow.fields[:3], model="linear"))
+
+
+def _displacement(flow, plan, sim):
+    return score_flight(sim.fly(plan, seed=0), flow.challenge(), flow.dx, flow.origin)["mean_displacement_m"]
+
+
+def test_the_planner_s_rollout_is_the_simulator_s_flight_without_gusts(scenario1_flow, plans):
+    plain = plans[0]
+    sim = SimBackend(*_flow(scenario1_flow), turbulence=False, engine="compiled", log_rate_hz=500.0)
+    log = sim.fly(plain, seed=0)
+    dt = 1.0 / sim.sim_rate_hz
+    t_ref = np.arange(-round(sim.settle_s / dt), int(np.ceil(plain.reference.duration / dt - 1e-9)) + 1) * dt
+    ref = np.stack([plain.reference.derivative(t_ref, order) for order in range(3)], axis=1)
+    flown = Airframe.nominal(VehicleModel()).rollout(ref, np.moveaxis(scenario1_flow.fields[:3], 0, -1),
+                                                     scenario1_flow.dx, scenario1_flow.origin, dt)
+    on = t_ref >= 0
+    # the same equations, gains and start: the same flight, but for rounding (the allocation matrix is inverted
+    # here, in rotorpy there), which RK45's step-size control carries to a tenth of a millimetre in 13 s
+    np.testing.assert_allclose(flown[on][: len(log.t)], log.position[: on.sum()], atol=5e-4)
+    # and a perturbed body under the nominal controller is the simulator's perturbed flight
+    heavy = SimBackend(*_flow(scenario1_flow), turbulence=False, engine="compiled", log_rate_hz=500.0,
+                       perturbation={"mass": 1.1, "drag": 0.7}).fly(plain, seed=0)
+    model = Airframe(VehicleModel().perturbed(1.1, 0.7), VehicleModel())
+    flown = model.rollout(ref, np.moveaxis(scenario1_flow.fields[:3], 0, -1), scenario1_flow.dx,
+                          scenario1_flow.origin, dt)
+    np.testing.assert_allclose(flown[on][: len(heavy.t)], heavy.position[: on.sum()], atol=5e-4)
+    assert np.abs(heavy.position - log.position).max() > 1e-3
+
+
+def test_the_rollout_compensation_flies_the_path_much_closer_than_the_linear_one(scenario1_flow, plans):
+    rollout = plans[1]
+    sim = SimBackend(*_flow(scenario1_flow), turbulence=False, engine="compiled")
+    d_plain, d_rollout, d_linear = (_displacement(scenario1_flow, p, sim) for p in plans)
+    # The rollout is the simulator's own loop on the planner's nominal vehicle: in the mean wind it removes most
+    # of the error (what it leaves: the safety fades near the tower, the taper at the goal, the pieces' 2 cm fit)
+    assert d_rollout < 0.5 * d_plain and d_rollout < d_linear, (d_plain, d_rollout, d_linear)
+    assert 0.3 < rollout.provenance.wind_compensation <= 1.0
+
+
+def test_the_safe_weight_keeps_the_most_of_the_correction_the_clearance_allows():
+    occ = np.zeros((24, 8, 8), bool)
+    occ[12:, :, :] = True  # a wall from x = 1.5 m on
+    checker = ClearanceChecker(occ, 0.125, (0.0, 0.0, 0.0), 0.1)
+    r = np.column_stack([np.full(5, 1.0), np.full(5, 0.5), np.full(5, 0.5)])  # 0.5 m before the wall
+    e = np.array([[-0.2, 0, 0], [-0.45, 0, 0], [-0.8, 0, 0], [0.3, 0, 0], [-0.8, 0, 0]])  # commands r - e
+    w = safe_weight(r, e, np.array([1.0, 1.0, 1.0, 1.0, 0.5]), checker, None, 0.0)
+    # r - w e keeps the 0.1 m clearance: x <= 1.4 m, so w |e| <= 0.4 m toward the wall
+    np.testing.assert_allclose(w, [1.0, 0.8, 0.5, 1.0, 0.5])
+    t = np.linspace(0.0, 4.0, 81)
+    bound = np.where((t > 1.5) & (t < 2.0), 0.2, 1.0)
+    smooth = smooth_below(bound, t, 1.0)
+    assert np.all(smooth <= bound + 1e-12) and smooth[0] == 1.0 and smooth[-1] == 1.0
+    assert np.abs(np.diff(smooth)).max() < 0.8 / 10  # ramps over the window, no step
 
 
 def _flown_error(flow, plan, fields):
@@ -49,7 +114,7 @@ def _rms(e):
 
 
 def test_the_loop_model_predicts_the_simulator_s_tracking_error_in_the_wind(scenario1_flow, plans):
-    plain, _ = plans
+    plain = plans[0]
     _, flown, predicted = _flown_error(scenario1_flow, plain, scenario1_flow.fields)
     for axis in (0, 1):  # along and across the wind, where the drag of the mean wind acts
         x, y = predicted[:, axis], flown[:, axis]
@@ -65,7 +130,7 @@ def test_the_loop_model_predicts_the_simulator_s_tracking_error_in_the_wind(scen
 
 
 def test_in_still_air_the_prediction_is_the_flown_error(scenario1_flow, plans):
-    plain, _ = plans
+    plain = plans[0]
     t, flown, predicted = _flown_error(scenario1_flow, plain, np.zeros_like(scenario1_flow.fields))
     # Still air leaves only the drag of the vehicle's own airspeed, linear in both the simulator and the
     # model; what they do not share is the attitude loop's lag, small at 0.5 m/s: the prediction is the error.
@@ -74,14 +139,14 @@ def test_in_still_air_the_prediction_is_the_flown_error(scenario1_flow, plans):
     for axis in (0, 1):
         assert np.corrcoef(predicted[:, axis], flown[:, axis])[0, 1] > 0.95, axis
     # and the still-air plan commands exactly that prediction away, until the taper of its last TAPER_S
-    still = _plan(scenario1_flow, wind=np.zeros_like(scenario1_flow.fields[:3]))
+    still = _plan(scenario1_flow, wind=np.zeros_like(scenario1_flow.fields[:3]), model="linear")
     early = t <= still.trajectory.duration - TAPER_S
     np.testing.assert_allclose((still.trajectory.position(t) - still.command.position(t))[early], predicted[early],
                                atol=1e-9)
 
 
 def test_the_compensated_command_flies_the_planned_path_closer(scenario1_flow, plans):
-    plain, compensated = plans
+    plain, compensated, _ = plans
     # the path hugs the tower at the clearance and the wind pushes it off: part of the command would cross it
     assert 0 < compensated.provenance.wind_compensation <= 1.0 and plain.command is None
     np.testing.assert_allclose(compensated.trajectory.position(np.linspace(0, 5, 50)),
@@ -112,7 +177,7 @@ def test_the_fade_drops_the_compensation_on_one_unsafe_stretch_only():
 
 
 def test_the_command_stays_in_the_corridor_and_the_plan_file_keeps_it(tmp_path, scenario1_flow, plans):
-    _, compensated = plans
+    _, compensated, _ = plans
     lo, hi = np.asarray(CORRIDOR.lo), np.asarray(CORRIDOR.hi)
     _, pos = compensated.command.sample(0.01)
     tol = scenario1_flow.dx / 8  # the trajectory's own tolerance

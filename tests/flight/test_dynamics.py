@@ -93,3 +93,18 @@ def test_a_fail_safe_in_the_compiled_engine_flies_as_rotorpy_does(scenario1_flow
     assert [e["kind"] for e in b.events] == ["tracking_lost", "landing", "landed"] and not b.completed
     np.testing.assert_allclose(b.position, a.position, atol=1e-9)
     assert [(e["kind"], e["t"]) for e in b.events] == [(e["kind"], e["t"]) for e in a.events]
+
+
+@pytest.mark.parametrize("name", ["crazyflie_brushless", "crazyflie_2", "px4_sihsim_quadx"])
+def test_the_planner_s_allocation_is_rotorpy_s_for_every_vehicle(name):
+    from pathlib import Path
+
+    import yaml
+
+    from windplan.challenge.dynamics import allocation
+    from windplan.challenge.vehicle import VehicleModel
+
+    conf = Path(__file__).resolve().parents[2] / "conf" / "vehicle" / f"{name}.yaml"
+    vehicle = VehicleModel.from_dict(yaml.safe_load(conf.read_text()))
+    np.testing.assert_allclose(allocation(vehicle), SE3Control(vehicle.multirotor_params()).TM_to_f, rtol=1e-12,
+                               atol=1e-9)

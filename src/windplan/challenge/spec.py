@@ -33,6 +33,10 @@ from windplan.challenge.vehicle import (
     vehicle_challenge,
 )
 from windplan.challenge.weights import ChallengeWeights
+
+#: How a vehicle plan's command is made (windplan.planning.compensation): the rollout of the nominal vehicle in the
+#: predicted wind, or the linear loop (the previous method, kept for the measured comparison).
+COMPENSATION_MODELS = ("rollout", "linear")
 from windplan.geometry.scene import Scene
 
 
@@ -85,9 +89,13 @@ class ChallengeSpec:
     informed: ChallengeWeights
     calibration: Calibration | None = None
     compensate_wind: bool = False  # vehicle plans command the wind-compensated curve (planning.compensation)
+    compensation_model: str = "rollout"  # how: the nominal vehicle's rollout, or "linear" (planning.compensation)
 
     def __post_init__(self) -> None:
         check_challenge_name(self.name)
+        if self.compensation_model not in COMPENSATION_MODELS:
+            raise ValueError(f"unknown compensation model {self.compensation_model!r}; choose one of "
+                             f"{list(COMPENSATION_MODELS)}")
         if self.name == "vehicle" and self.calibration is None:
             raise ValueError("the vehicle-aware challenge needs the vehicle's calibration")
 
@@ -106,6 +114,7 @@ class ChallengeSpec:
         compensate = spec.pop("compensate_wind", False)
         if type(compensate) is not bool:  # a YAML true/false, not 1 or "yes"
             raise ValueError(f"challenge.compensate_wind must be true or false, got {compensate!r}")
+        model = spec.pop("compensation_model", "rollout")
         paper = spec.pop("paper", None) if name == "vehicle" else spec
         try:
             informed = ChallengeWeights(**paper)
@@ -114,12 +123,12 @@ class ChallengeSpec:
         if name == "paper":
             return cls(name, informed)
         try:
-            model = VehicleModel.from_dict(dict(vehicle or {}))
-            calibration = load_calibration(spec["calibration"], model)
+            vehicle_model = VehicleModel.from_dict(dict(vehicle or {}))
+            calibration = load_calibration(spec["calibration"], vehicle_model)
             coefficients = calibration.coefficients.with_(**spec.get("coefficients", {}))
         except TypeError as exc:
             raise ValueError(str(exc)) from None
-        return cls(name, informed, Calibration(model, coefficients, calibration.provenance), compensate)
+        return cls(name, informed, Calibration(vehicle_model, coefficients, calibration.provenance), compensate, model)
 
     def paper_weights(self, flow: np.ndarray | None) -> ChallengeWeights:
         """The paper's weights of a source: the informed ones with wind, the flow-naive ones without."""
@@ -129,7 +138,7 @@ class ChallengeSpec:
         """``plan_flight``'s wind-compensation arguments for a plan on ``flow`` (none without wind or when off)."""
         if not self.compensate_wind or flow is None or self.calibration is None:
             return {}
-        return {"wind": flow[:3], "vehicle": self.calibration.vehicle}
+        return {"wind": flow[:3], "vehicle": self.calibration.vehicle, "compensation_model": self.compensation_model}
 
     def field(self, flow: np.ndarray | None, scene: Scene, speed: float) -> tuple[np.ndarray, np.ndarray | None]:
         """Cell cost and per-edge variation (None for the paper's) of the selected challenge on ``flow``

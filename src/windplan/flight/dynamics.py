@@ -1,32 +1,23 @@
-"""rotorpy's multirotor and SE(3) controller, compiled: the same equations and the same RK45 step.
+"""The simulator's compiled flight and rotorpy's multirotor and controller as the simulator calls them.
 
-The simulator (:class:`windplan.flight.sim.SimBackend`) flies rotorpy's ``Multirotor``
-(``aero=True``, ``control_abstraction="cmd_motor_speeds"``, no ground model) under rotorpy's
-``SE3Control``. Both are written for clarity: one 2 ms step builds scipy ``Rotation`` objects
-and small arrays dozens of times and runs ``scipy.integrate.solve_ivp``, so a flight costs
-more CPU time than it lasts (docs/flight.md gives the measured rate), too much for studies of
-hundreds of flights on a shared machine. This module transcribes the two into numba-compiled functions:
+The equations and the loop step are :mod:`windplan.challenge.dynamics` (compiled with numba,
+shared with the planner's rollout); this module adds
 
-* :func:`state_derivative`: ``Multirotor._s_dot_fn`` with ``compute_body_wrench`` (rotor thrust
-  and translational lift, rotor drag, parasitic drag, flapping and yaw moments, the motor lag,
-  quaternion kinematics; the quaternion normalised before it becomes a rotation, as scipy's
-  ``Rotation.from_quat`` does);
-* :func:`rk45_step`: ``solve_ivp(method="RK45", first_step=dt)`` over one step, scipy's
-  adaptive Dormand-Prince loop with its default tolerances (rtol 1e-3, atol 1e-6), safety
-  factor and step-size rules, its Butcher tableau read from scipy itself; then the
-  quaternion renormalisation and rotor-speed clip of ``Multirotor.step``;
-* :func:`se3_motor_speeds`: ``SE3Control.update``'s motor speeds;
 * :func:`fly_nominal`: the simulator's whole step loop (wind with its OU gusts, the position
   integral, controller, dynamics) for a flight without fail-safe, in one compiled call. It
   stops at the first fail-safe (geofence, lost tracking) or divergence and says so; the
-  simulator then flies that flight step by step in Python, where the fail-safes live.
+  simulator then flies that flight step by step in Python, where the fail-safes live;
+* :class:`CompiledMultirotor` and :class:`CompiledSE3Control`, which take rotorpy's own parameter
+  dictionary and controller and offer the methods the simulator calls (``step``,
+  ``compute_body_wrench``, ``update``).
 
-:class:`CompiledMultirotor` and :class:`CompiledSE3Control` take rotorpy's own parameter
-dictionary and controller and offer the methods the simulator calls (``step``,
-``compute_body_wrench``, ``update``). ``tests/flight/test_dynamics.py`` checks a step, the
-wrench and the controller against rotorpy to 1e-12 and a whole flight in the CFD wind
-against rotorpy's own engine. ``SimBackend(engine="compiled")`` uses them; the default stays
-rotorpy's code.
+The simulator (:class:`windplan.flight.sim.SimBackend`) flies rotorpy's ``Multirotor`` and
+``SE3Control``, written for clarity: one 2 ms step builds scipy ``Rotation`` objects and small
+arrays dozens of times and runs ``scipy.integrate.solve_ivp``, so a flight costs more CPU time
+than it lasts (docs/flight.md gives the measured rate), too much for studies of hundreds of
+flights on a shared machine. ``SimBackend(engine="compiled")`` uses these; the default stays
+rotorpy's code. ``tests/flight/test_dynamics.py`` checks a step, the wrench and the controller
+against rotorpy to 1e-12 and a whole flight in the CFD wind against rotorpy's own engine.
 """
 
 from __future__ import annotations
@@ -36,190 +27,21 @@ from typing import Any
 import numpy as np
 from numba import njit
 
+from windplan.challenge.dynamics import (
+    _inertia,
+    _tableau,
+    body_wrench,
+    control_step,
+    pack_parameters,
+    rk45_step,
+    rotation_matrix,
+    se3_motor_speeds,
+)
 from windplan.challenge.turbulence import eddy_time_scale, mixing_length
-from windplan.conventions import GRAVITY
 from windplan.geometry.interpolate import _trilinear
 
-#: scipy's RK45 step-size rules (``scipy.integrate._ivp.rk``).
-_SAFETY = 0.9
-_MIN_FACTOR = 0.2
-_MAX_FACTOR = 10.0
-_RTOL = 1e-3
-_ATOL = 1e-6
-
-
-def _tableau() -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """The Dormand-Prince coefficients as scipy's RK45 holds them (so both integrate alike)."""
-    from scipy.integrate import RK45
-
-    return (np.asarray(RK45.A, float), np.asarray(RK45.B, float), np.asarray(RK45.C, float),
-            np.asarray(RK45.E, float))
-
-
-@njit(cache=True)
-def rotation_matrix(q: np.ndarray) -> np.ndarray:
-    """Rotation matrix ``(3, 3)`` (body to world) of the quaternion ``(x, y, z, w)``, normalised first
-    (scipy's ``Rotation.from_quat(q).as_matrix()``, without building a ``Rotation``)."""
-    n = np.sqrt(q[0] ** 2 + q[1] ** 2 + q[2] ** 2 + q[3] ** 2)
-    x, y, z, w = q[0] / n, q[1] / n, q[2] / n, q[3] / n
-    r = np.empty((3, 3))
-    r[0, 0] = 1 - 2 * (y * y + z * z)
-    r[0, 1] = 2 * (x * y - z * w)
-    r[0, 2] = 2 * (x * z + y * w)
-    r[1, 0] = 2 * (x * y + z * w)
-    r[1, 1] = 1 - 2 * (x * x + z * z)
-    r[1, 2] = 2 * (y * z - x * w)
-    r[2, 0] = 2 * (x * z - y * w)
-    r[2, 1] = 2 * (y * z + x * w)
-    r[2, 2] = 1 - 2 * (x * x + y * y)
-    return r
-
-
-@njit(cache=True)
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
-
-
-@njit(cache=True)
-def body_wrench(w: np.ndarray, rotor_speeds: np.ndarray, airspeed_b: np.ndarray, p: np.ndarray,
-                geometry: np.ndarray, directions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Body-frame force [N] and moment [N m]: ``Multirotor.compute_body_wrench`` with ``aero=True``.
-
-    ``p`` packs the scalar parameters (see :func:`pack_parameters`), ``geometry`` is ``(n, 3)``
-    rotor positions [m], ``directions`` ``(n,)`` spin signs.
-    """
-    k_eta, k_m, k_d, k_z, k_h, k_flap = p[0], p[1], p[2], p[3], p[4], p[5]
-    c_dx, c_dy, c_dz = p[6], p[7], p[8]
-    speed = np.sqrt(airspeed_b[0] ** 2 + airspeed_b[1] ** 2 + airspeed_b[2] ** 2)
-    force = np.array([-speed * c_dx * airspeed_b[0], -speed * c_dy * airspeed_b[1], -speed * c_dz * airspeed_b[2]])
-    moment = np.zeros(3)
-    for i in range(geometry.shape[0]):
-        r = geometry[i]
-        local = airspeed_b + _cross(w, r)
-        om = rotor_speeds[i]
-        f = np.array([-om * k_d * local[0], -om * k_d * local[1],
-                      k_eta * om * om - om * k_z * local[2] + k_h * (local[0] ** 2 + local[1] ** 2)])
-        force += f
-        moment += _cross(r, f)
-        # flapping moment -k_flap om (local x e_z) and the rotor's drag torque about z
-        moment[0] += -k_flap * om * local[1]
-        moment[1] += k_flap * om * local[0]
-        moment[2] += directions[i] * k_m * om * om
-    return force, moment
-
-
-@njit(cache=True)
-def state_derivative(s: np.ndarray, cmd: np.ndarray, p: np.ndarray, geometry: np.ndarray, directions: np.ndarray,
-                     inertia: np.ndarray, inv_inertia: np.ndarray) -> np.ndarray:
-    """``Multirotor._s_dot_fn``: the derivative of the 20-vector (x, v, q, w, wind, rotor speeds)."""
-    mass, g, tau_m = p[9], p[10], p[11]
-    q = s[6:10]
-    w = s[10:13]
-    rot = rotation_matrix(q)
-    out = np.zeros(s.size)
-    out[0:3] = s[3:6]
-    out[16:] = (cmd - s[16:]) / tau_m
-    q0, q1, q2, q3 = q[0], q[1], q[2], q[3]
-    out[6] = 0.5 * (q3 * w[0] - q2 * w[1] + q1 * w[2])
-    out[7] = 0.5 * (q2 * w[0] + q3 * w[1] - q0 * w[2])
-    out[8] = 0.5 * (-q1 * w[0] + q0 * w[1] + q3 * w[2])
-    out[9] = 0.5 * (-q0 * w[0] - q1 * w[1] - q2 * w[2])
-    airspeed_b = rot.T @ (s[3:6] - s[13:16])
-    force_b, moment_b = body_wrench(w, s[16:], airspeed_b, p, geometry, directions)
-    force = rot @ force_b
-    out[3] = force[0] / mass
-    out[4] = force[1] / mass
-    out[5] = (force[2] - mass * g) / mass
-    out[10:13] = inv_inertia @ (moment_b - _cross(w, inertia @ w))
-    return out
-
-
-@njit(cache=True)
-def rk45_step(s: np.ndarray, cmd: np.ndarray, dt: float, p: np.ndarray, geometry: np.ndarray,
-              directions: np.ndarray, inertia: np.ndarray, inv_inertia: np.ndarray, a: np.ndarray,
-              b: np.ndarray, c: np.ndarray, e: np.ndarray) -> np.ndarray:
-    """``Multirotor.step`` for constant motor commands ``cmd`` (already clipped): scipy's adaptive
-    RK45 from 0 to ``dt`` starting at the full step, then the quaternion renormalised and the
-    rotor speeds clipped. Returns the new 20-vector."""
-    n = s.size
-    stages = b.size
-    k = np.zeros((stages + 1, n))
-    t = 0.0
-    y = s.copy()
-    f = state_derivative(y, cmd, p, geometry, directions, inertia, inv_inertia)
-    h_abs = dt
-    while t < dt:
-        min_step = 10.0 * np.abs(np.nextafter(t, np.inf) - t)
-        h_abs = max(h_abs, min_step)
-        rejected = False
-        while True:
-            t_new = t + h_abs
-            t_new = min(t_new, dt)
-            h = t_new - t
-            h_abs = np.abs(h)
-            k[0] = f
-            for st in range(1, stages):
-                dy = np.zeros(n)
-                for j in range(st):
-                    dy += k[j] * a[st, j]
-                k[st] = state_derivative(y + dy * h, cmd, p, geometry, directions, inertia, inv_inertia)
-            acc = np.zeros(n)
-            for j in range(stages):
-                acc += k[j] * b[j]
-            y_new = y + h * acc
-            f_new = state_derivative(y_new, cmd, p, geometry, directions, inertia, inv_inertia)
-            k[stages] = f_new
-            err = np.zeros(n)
-            for j in range(stages + 1):
-                err += k[j] * e[j]
-            total = 0.0
-            for i in range(n):
-                scale = _ATOL + max(np.abs(y[i]), np.abs(y_new[i])) * _RTOL
-                total += (err[i] * h / scale) ** 2
-            norm = np.sqrt(total / n)
-            if norm < 1:
-                factor = _MAX_FACTOR if norm == 0 else min(_MAX_FACTOR, _SAFETY * norm ** -0.2)
-                if rejected:
-                    factor = min(1.0, factor)
-                h_abs *= factor
-                break
-            h_abs *= max(_MIN_FACTOR, _SAFETY * norm ** -0.2)
-            rejected = True
-            if h_abs < min_step:
-                raise RuntimeError("RK45 step size too small")
-        t = t_new
-        y = y_new
-        f = f_new
-    y[6:10] /= np.sqrt(y[6] ** 2 + y[7] ** 2 + y[8] ** 2 + y[9] ** 2)
-    y[16:] = np.minimum(np.maximum(y[16:], p[12]), p[13])
-    return y
-
-
-@njit(cache=True)
-def se3_motor_speeds(x: np.ndarray, v: np.ndarray, q: np.ndarray, w: np.ndarray, ref: np.ndarray, yaw: float,
-                     yaw_dot: float, gains: np.ndarray, mass: float, g: float, k_eta: float, inertia: np.ndarray,
-                     tm_to_f: np.ndarray) -> np.ndarray:
-    """``SE3Control.update``'s ``cmd_motor_speeds`` [rad/s]: ``ref`` is ``(3, 3)`` position, velocity and
-    acceleration set-points; ``gains`` ``(8,)`` kp_pos (3), kd_pos (3), kp_att, kd_att."""
-    f_des = mass * (-gains[0:3] * (x - ref[0]) - gains[3:6] * (v - ref[1]) + ref[2] + np.array([0.0, 0.0, g]))
-    rot = rotation_matrix(q)
-    u1 = f_des[0] * rot[0, 2] + f_des[1] * rot[1, 2] + f_des[2] * rot[2, 2]
-    b3 = f_des / np.sqrt(f_des[0] ** 2 + f_des[1] ** 2 + f_des[2] ** 2)
-    c1 = np.array([np.cos(yaw), np.sin(yaw), 0.0])
-    b2 = _cross(b3, c1)
-    b2 = b2 / np.sqrt(b2[0] ** 2 + b2[1] ** 2 + b2[2] ** 2)
-    b1 = _cross(b2, b3)
-    r_des = np.empty((3, 3))
-    r_des[:, 0] = b1
-    r_des[:, 1] = b2
-    r_des[:, 2] = b3
-    s_err = 0.5 * (r_des.T @ rot - rot.T @ r_des)
-    att_err = np.array([-s_err[1, 2], s_err[0, 2], -s_err[0, 1]])
-    w_err = w - np.array([0.0, 0.0, yaw_dot])
-    u2 = inertia @ (-gains[6] * att_err - gains[7] * w_err) + _cross(w, inertia @ w)
-    tm = np.array([u1, u2[0], u2[1], u2[2]])
-    speeds = (tm_to_f @ tm) / k_eta
-    return np.sign(speeds) * np.sqrt(np.abs(speeds))
+__all__ = ["NOMINAL_COMPLETED", "NOMINAL_DIVERGED", "NOMINAL_FAILSAFE", "CompiledMultirotor", "CompiledSE3Control",
+           "fly_nominal", "rotation_matrix"]
 
 
 #: :func:`fly_nominal` outcomes.
@@ -231,9 +53,9 @@ NOMINAL_DIVERGED = 2
 @njit(cache=True)
 def fly_nominal(s0: np.ndarray, integral0: np.ndarray, ref: np.ndarray, n_settle: int, dt: float,
                 ki: np.ndarray, bound: np.ndarray, gains: np.ndarray, mass: float, g: float, k_eta: float,
-                inertia: np.ndarray, tm_to_f: np.ndarray, p: np.ndarray, geometry: np.ndarray,
-                directions: np.ndarray, inv_inertia: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarray,
-                e: np.ndarray, grid: np.ndarray, origin: np.ndarray, gdx: float, turbulence: bool,
+                c_inertia: np.ndarray, tm_to_f: np.ndarray, p: np.ndarray, geometry: np.ndarray,
+                directions: np.ndarray, inertia: np.ndarray, inv_inertia: np.ndarray, a: np.ndarray, b: np.ndarray,
+                c: np.ndarray, e: np.ndarray, grid: np.ndarray, origin: np.ndarray, gdx: float, turbulence: bool,
                 fixed_length: float, cap: float, normals: np.ndarray, fence_lo: np.ndarray, fence_hi: np.ndarray,
                 lost_step: int) -> tuple[np.ndarray, int, int]:
     """The simulator's loop (:meth:`windplan.flight.sim.SimBackend.fly`) without fail-safes, compiled.
@@ -284,30 +106,11 @@ def fly_nominal(s0: np.ndarray, integral0: np.ndarray, ref: np.ndarray, n_settle
         for ax in range(3):
             if x[ax] < fence_lo[ax] or x[ax] > fence_hi[ax]:
                 return rec[: i + 1], i + 1, NOMINAL_FAILSAFE
-        for ax in range(3):
-            integral[ax] = min(max(integral[ax] + (x[ax] - ref[i, 0, ax]) * dt, -bound[ax]), bound[ax])
-        target = ref[i].copy()
-        target[2] = ref[i, 2] - ki * integral
-        cmd = se3_motor_speeds(x, y[3:6], y[6:10], y[10:13], target, 0.0, 0.0, gains, mass, g, k_eta, inertia,
-                               tm_to_f)
-        cmd = np.minimum(np.maximum(cmd, p[12]), p[13])
-        y = rk45_step(y, cmd, dt, p, geometry, directions, inertia, inv_inertia, a, b, c, e)
+        y = control_step(y, integral, ref[i], dt, ki, bound, gains, mass, g, k_eta, c_inertia, tm_to_f, p, geometry,
+                         directions, inertia, inv_inertia, a, b, c, e)
         if not (np.all(np.isfinite(y[0:3])) and np.sqrt(y[3] ** 2 + y[4] ** 2 + y[5] ** 2) < 100.0):
             return rec[: i + 1], i + 1, NOMINAL_DIVERGED
     return rec, n, NOMINAL_COMPLETED
-
-
-def pack_parameters(params: dict[str, Any]) -> np.ndarray:
-    """rotorpy's ``quad_params`` as the flat array the kernels read (order fixed here)."""
-    return np.array([params["k_eta"], params["k_m"], params.get("k_d", 0.0), params.get("k_z", 0.0),
-                     params.get("k_h", 0.0), params.get("k_flap", 0.0), params.get("c_Dx", 0.0),
-                     params.get("c_Dy", 0.0), params.get("c_Dz", 0.0), params["mass"], GRAVITY, params["tau_m"],
-                     params["rotor_speed_min"], params["rotor_speed_max"]], dtype=np.float64)
-
-
-def _inertia(params: dict[str, Any]) -> np.ndarray:
-    return np.array([[params["Ixx"], params["Ixy"], params["Ixz"]], [params["Ixy"], params["Iyy"], params["Iyz"]],
-                     [params["Ixz"], params["Iyz"], params["Izz"]]], dtype=np.float64)
 
 
 class CompiledMultirotor:

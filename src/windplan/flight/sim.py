@@ -58,11 +58,10 @@ from typing import Any
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from windplan.challenge.dynamics import hover, rotation_matrix
 from windplan.challenge.vehicle import VehicleModel
 from windplan.checks import check_number, check_vector
-from windplan.conventions import GRAVITY
 from windplan.flight.backend import log_clock, resample, resample_attitude
-from windplan.flight.dynamics import rotation_matrix
 from windplan.flight.errors import FlightError
 from windplan.flight.geofence import DEFAULT_MARGIN_M, Geofence
 from windplan.flight.log import FlightLog
@@ -363,26 +362,8 @@ class SimBackend:
     @staticmethod
     def _hover(vehicle: Any, state: dict[str, np.ndarray], wind: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Attitude ``(3, 3)``, rotor speeds [rad/s] and aerodynamic acceleration [m/s^2] (world) of
-        the vehicle hovering at rest in ``wind`` [m/s], with zero yaw.
-
-        A fixed point: the attitude and rotor speeds that hold the vehicle still depend on the
-        aerodynamic force (rotor drag, translational lift, inflow), which depends on them
-        through the body-frame airspeed. Starting level at hover speeds, ten rounds converge
-        to well below a millimetre per second squared in 5 m/s.
-        """
-        n = len(state["rotor_speeds"])
-        weight = np.array([0.0, 0.0, vehicle.mass * GRAVITY])
-        rot, omega, aero = np.eye(3), state["rotor_speeds"].copy(), np.zeros(3)
-        for _ in range(10):
-            force_b, _ = vehicle.compute_body_wrench(np.zeros(3), omega, rot.T @ -np.asarray(wind, float))
-            aero = rot @ (force_b - np.array([0.0, 0.0, vehicle.k_eta * np.sum(omega**2)]))
-            need = weight - aero  # the rotors' commanded thrust vector
-            b3 = need / np.linalg.norm(need)
-            b2 = np.cross(b3, [1.0, 0.0, 0.0])
-            b2 /= np.linalg.norm(b2)
-            rot = np.column_stack([np.cross(b2, b3), b2, b3])
-            omega = np.full(n, math.sqrt(np.linalg.norm(need) / (n * vehicle.k_eta)))
-        return rot, omega, aero / vehicle.mass
+        the vehicle hovering at rest in ``wind`` [m/s], with zero yaw (:func:`windplan.challenge.dynamics.hover`)."""
+        return hover(vehicle.compute_body_wrench, vehicle.mass, vehicle.k_eta, state["rotor_speeds"], wind)
 
     def _descent(self, p0: np.ndarray, tau: float) -> dict[str, np.ndarray]:
         """Set-point ``tau`` [s] into the fail-safe descent from ``p0``: accelerate down at
@@ -415,7 +396,7 @@ class SimBackend:
         records, steps, outcome = fly_nominal(
             s0.astype(np.float64), control.integral.astype(np.float64), np.ascontiguousarray(ref), int(n_settle),
             float(dt), control.ki, control._bound, se3._gains, se3._mass, se3._g, se3._k_eta, se3._inertia,
-            se3._tm_to_f, vehicle._p, vehicle._geometry, vehicle._directions, vehicle._inv_inertia,
+            se3._tm_to_f, vehicle._p, vehicle._geometry, vehicle._directions, vehicle._inertia, vehicle._inv_inertia,
             *vehicle._tableau, wind._grid, wind.origin, wind.dx, wind.turbulence,
             -1.0 if wind.length_scale_m is None else wind.length_scale_m, wind.max_length_scale_m, normals,
             np.asarray(fence.box.lo, float), np.asarray(fence.box.hi, float), lost)

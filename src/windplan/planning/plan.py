@@ -245,6 +245,7 @@ def plan_flight(
     variation: np.ndarray | None = None,
     wind: np.ndarray | None = None,
     vehicle: VehicleModel | None = None,
+    compensation_model: str = "rollout",
 ) -> Plan:
     """Search, shortcut, fit a trajectory and Crazyflie pieces: the whole planning stage.
 
@@ -283,6 +284,9 @@ def plan_flight(
         its Poly4D pieces are the command's; ``provenance.wind_compensation`` is the mean weight of
         the compensation over the flight (1, less where it fades out near the corridor's faces or
         the clearance; 0 when no compensation is safe and the plan has no command).
+    compensation_model
+        How the command is made: ``"rollout"`` (the nominal vehicle flown in the predicted wind) or
+        ``"linear"`` (the linear loop), :func:`~windplan.planning.compensation.compensated_command`.
 
     Returns
     -------
@@ -315,7 +319,7 @@ def plan_flight(
         if vehicle is None:
             raise PlanningError("wind compensation needs the vehicle model (vehicle=...)")
         command, share = compensated_command(traj, wind, dx=dx, origin=np.asarray(origin, float), vehicle=vehicle,
-                                             checker=checker, corridor=corridor)
+                                             checker=checker, corridor=corridor, model=compensation_model)
         record = record.with_(wind_compensation=share)
     flown = traj if command is None else command
     pieces = fit_poly4d(flown, max_error_m=poly4d_error_m)[0] if poly4d_error_m is not None else []
