@@ -145,7 +145,7 @@ def test_gust_and_contact_terms_are_their_closed_forms_beside_a_wall():
     clearance = np.maximum(np.minimum(wall - m.radius_m, height - m.foot_m), 0.0)
     contact = c.contact_weight_m_s * np.exp(-0.5 * (clearance / c.contact_width_m) ** 2) / v
     length = np.minimum(KAPPA * np.maximum(np.minimum(height, wall), dx / 2), ESCUDIER_CAP * shape[2] * dx)
-    tau = length / (4.0 + math.sqrt(k0))  # Taylor: the eddy passes at the mean speed plus its own
+    tau = length / math.sqrt(4.0**2 + 2 * k0)  # Taylor: the eddy passes at the rms advection speed
     gust = c.gust * np.linalg.norm(m.gust_gain(tau), axis=0) * math.sqrt(2 * k0 / 3) / v
     for j in range(shape[1]):  # nothing varies across the wind
         np.testing.assert_allclose(vc.terms["contact"][3:, j, :], contact, rtol=1e-6, atol=1e-15)

@@ -62,8 +62,10 @@ def test_a_stiff_step_is_subdivided_as_scipy_does():
         np.testing.assert_allclose(b[key], a[key], rtol=1e-10, atol=1e-10, err_msg=key)
 
 
-def test_a_whole_flight_in_the_cfd_wind_is_the_same_in_both_engines(scenario1_flow, short_plan):
-    kw = {"settle_s": 0.5}
+@pytest.mark.parametrize("inflow_length", [None, 1.0])
+def test_a_whole_flight_in_the_cfd_wind_is_the_same_in_both_engines(scenario1_flow, short_plan, inflow_length):
+    nz = scenario1_flow.fields.shape[3]
+    kw = {"settle_s": 0.5, "inflow_length_m": None if inflow_length is None else np.full(nz, inflow_length)}
     ref = SimBackend(scenario1_flow.fields, scenario1_flow.occupancy, scenario1_flow.dx, scenario1_flow.origin, **kw)
     fast = SimBackend(scenario1_flow.fields, scenario1_flow.occupancy, scenario1_flow.dx, scenario1_flow.origin,
                       engine="compiled", **kw)

@@ -94,7 +94,7 @@ def test_ou_fluctuations_have_variance_two_thirds_k_and_exponential_autocorrelat
     u, k, ell = 3.0, 0.6, 0.2
     wind = CfdWind(_uniform((u, 0.0, 0.0), k), DX, ORIGIN, length_scale_m=ell, seed=11)
     p = ORIGIN + 2 * DX
-    tau = ell / (u + math.sqrt(k))
+    tau = ell / math.sqrt(u * u + 2 * k)  # the rms advection speed
     assert float(wind.time_scale(p)) == pytest.approx(tau)
     dt = tau / 5
     n = 15000
@@ -139,7 +139,7 @@ def test_mixing_length_scale():
     assert float(wind.length_scale(near_wall)) == pytest.approx(KAPPA * float(sdf[4, 4, 5]))
     assert float(wind.length_scale(high)) == pytest.approx(min(cap, KAPPA * min(7.5 * DX, float(sdf[0, 4, 7]))))
     assert float(wind.length_scale(high)) == pytest.approx(cap)
-    speed = 2.0 + math.sqrt(0.1)
+    speed = math.sqrt(2.0**2 + 2 * 0.1)
     assert float(wind.time_scale(near_wall)) == pytest.approx(KAPPA * float(sdf[4, 4, 5]) / speed)
     # a given length scale overrides the mixing length, a given cap replaces Escudier's
     assert float(CfdWind(f, DX, ORIGIN, occupancy=occ, length_scale_m=0.3).length_scale(near_wall)) == 0.3
@@ -227,3 +227,26 @@ def test_bad_points_are_refused():
         w.tke(np.array([0.0, np.nan, 1.0]))
     assert w.mean(np.zeros((2, 7, 3))).shape == (2, 7, 3)
     assert w.tke(np.zeros(3)).shape == ()
+
+
+def test_an_inflow_length_sets_the_gusts_in_open_air_and_walls_still_limit_them():
+    """With the inlet's L_u^x known, open air takes it (the inlet's own integral time L/U at low intensity);
+    beside a building the mixing length of that building wins; the floor no longer caps it."""
+    shape = (8, 8, 8)
+    occ = np.zeros(shape, bool)
+    occ[5:, :, :] = True
+    f = _uniform((2.0, 0.0, 0.0), 1e-4, shape)
+    f[:, occ] = 0.0
+    profile = np.linspace(0.3, 1.0, shape[2])
+    wind = CfdWind(f, DX, ORIGIN, occupancy=occ, inflow_length_m=profile)
+    sdf = signed_distance(occ, DX)
+    open_air = ORIGIN + (np.array([0, 4, 6]) + 0.5) * DX   # 0.625 m from the wall: kappa d = 0.26 m < L
+    assert float(wind.length_scale(open_air)) == pytest.approx(min(profile[6], KAPPA * float(sdf[0, 4, 6])))
+    far = CfdWind(f, DX, ORIGIN, occupancy=np.zeros(shape, bool), inflow_length_m=profile)
+    low = ORIGIN + (np.array([2, 4, 0]) + 0.5) * DX
+    assert float(far.length_scale(low)) == pytest.approx(profile[0])  # no floor cap: the inflow's own profile
+    assert float(far.time_scale(low)) == pytest.approx(profile[0] / math.sqrt(4.0 + 2e-4))
+    with pytest.raises(FlightError, match="inflow_length_m must be 8 finite lengths > 0"):
+        CfdWind(f, DX, ORIGIN, inflow_length_m=np.ones(7))
+    with pytest.raises(FlightError, match="inflow_length_m must be 8 finite lengths > 0"):
+        CfdWind(f, DX, ORIGIN, inflow_length_m=np.zeros(8))

@@ -2,11 +2,25 @@
 
 from __future__ import annotations
 
+import json
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+
+def inflow_length(sample: Any) -> np.ndarray | None:
+    """The inlet turbulence's length ``L_u^x`` [m] per cell height of a flow sample (its ``inflow`` record,
+    shard schema v2), the gusts' length scale in open air; None for a laminar inlet or a version-1 sample."""
+    from windplan.cfd.inflow import Inflow
+    from windplan.conventions import cell_centres
+
+    record = sample.attrs.get("inflow")
+    if not record:
+        return None
+    inflow = Inflow.from_summary(json.loads(record) if isinstance(record, str) else record)
+    return inflow.turbulence_length(cell_centres(sample.occupancy.shape[2], float(sample.attrs["dx"])))
 
 
 def read_flow(path: Path, *, against: str, grid: Sequence[int], dx: float, speed: float | None,

@@ -21,7 +21,9 @@ and the k and eps profiles here are for reference only.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from collections.abc import Mapping
+from dataclasses import dataclass, fields
+from typing import Any
 
 import numpy as np
 
@@ -105,6 +107,18 @@ class Inflow:
             return np.zeros(np.shape(z))
         return self.turbulence.tke_at(np.asarray(z, dtype=float), self.velocity(z), self.z0)
 
+    def turbulence_length(self, z: np.ndarray | float) -> np.ndarray | None:
+        """The inlet turbulence's longitudinal integral length ``L_u^x`` [m] at heights ``z`` [m]; None if laminar."""
+        if self.turbulence is None:
+            return None
+        return np.asarray(self.turbulence.length_at(np.asarray(z, dtype=float), self.z0), dtype=float)
+
+    @classmethod
+    def from_summary(cls, summary: Mapping[str, Any]) -> Inflow:
+        """The inflow a :meth:`summary` describes (a CFD shard's ``inflow`` record); derived keys are ignored."""
+        known = {f.name for f in fields(cls)}
+        return cls(**{k: v for k, v in dict(summary).items() if k in known})
+
     def tke(self, z: np.ndarray | float) -> np.ndarray:
         """Richards & Hoxey turbulent kinetic energy [m^2/s^2], constant with height."""
         return np.full(np.shape(z), self.friction_velocity**2 / math.sqrt(C_MU))
@@ -128,7 +142,7 @@ class Inflow:
         """``speed`` in lattice units (0 for still air)."""
         return float(units.velocity_to_lattice(self.speed))
 
-    def summary(self) -> dict[str, float]:
+    def summary(self) -> dict[str, Any]:
         """Plain-data description for logs and JSON."""
         return {"speed": self.speed, "wind_from_deg": self.wind_from_deg, "z0": self.z0, "z_ref": self.z_ref,
                 "lattice_speed_top": self.lattice_speed_top, "viscosity": self.viscosity,

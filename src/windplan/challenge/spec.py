@@ -131,23 +131,27 @@ class ChallengeSpec:
             return {}
         return {"wind": flow[:3], "vehicle": self.calibration.vehicle}
 
-    def field(self, flow: np.ndarray | None, scene: Scene, speed: float) -> tuple[np.ndarray, np.ndarray | None]:
+    def field(self, flow: np.ndarray | None, scene: Scene, speed: float,
+              inflow_length_m: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray | None]:
         """Cell cost and per-edge variation (None for the paper's) of the selected challenge on ``flow``
-        (None: the flow-naive plan's), for plans at ``speed`` [m/s] (the planner's ``v_max``)."""
+        (None: the flow-naive plan's), for plans at ``speed`` [m/s] (the planner's ``v_max``);
+        ``inflow_length_m`` is the inlet turbulence's length per cell height (the gusts' scale), None if laminar."""
         if self.name == "paper" or flow is None:
             return paper_field(flow, scene, self.paper_weights(flow)), None
         assert self.calibration is not None
         vc = vehicle_challenge(flow[:3], flow[3], scene.occupancy, scene.dx, self.calibration.vehicle,
-                               self.calibration.coefficients, speed)
+                               self.calibration.coefficients, speed, inflow_length_m)
         return vc.cost, vc.variation
 
-    def source_cost(self, source: str, flow: np.ndarray | None, scene: Scene, speed: float) -> SourceCost:
-        """What ``source`` with the wind ``flow`` (None: none) plans on, by the rule of the module docstring."""
+    def source_cost(self, source: str, flow: np.ndarray | None, scene: Scene, speed: float,
+                    inflow_length_m: np.ndarray | None = None) -> SourceCost:
+        """What ``source`` with the wind ``flow`` (None: none) plans on, by the rule of the module docstring
+        (``inflow_length_m``: see :meth:`field`)."""
         weights = self.paper_weights(flow)
         paper = paper_field(flow, scene, weights)
         if self.name == "paper" or flow is None:
             return SourceCost(source, "paper", flow, paper, None, weights.as_dict(), paper)
-        cost, variation = self.field(flow, scene, speed)
+        cost, variation = self.field(flow, scene, speed, inflow_length_m)
         assert self.calibration is not None
         return SourceCost(source, "vehicle", flow, cost, variation, self.calibration.coefficients.as_dict(), paper,
                           self.compensation(flow))

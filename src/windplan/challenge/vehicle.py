@@ -74,7 +74,7 @@ from typing import Any
 import numpy as np
 from scipy import ndimage
 
-from windplan.challenge.turbulence import ESCUDIER_CAP, eddy_time_scale, mixing_length
+from windplan.challenge.turbulence import ESCUDIER_CAP, eddy_time_scale, gust_length
 from windplan.checks import check_number, check_vector
 from windplan.conventions import GRAVITY, cell_centres
 from windplan.files import atomic_path, read_json
@@ -368,6 +368,7 @@ def vehicle_challenge(
     vehicle: VehicleModel,
     coefficients: VehicleCoefficients,
     speed: float,
+    inflow_length_m: np.ndarray | None = None,
 ) -> VehicleChallenge:
     """The vehicle-aware challenge of a mean wind (see the module docstring).
 
@@ -386,6 +387,10 @@ def vehicle_challenge(
     speed
         Cruise speed [m/s] of the plans (the planner's ``v_max``): converts time to path length.
         The floor is the grid's lower face (:mod:`windplan.conventions`).
+    inflow_length_m
+        ``(nz,)`` the wind's inlet turbulence length ``L_u^x`` [m] per cell height, for the gusts'
+        time scale (:func:`~windplan.challenge.turbulence.gust_length`, as the simulator's); None for
+        a laminar or unknown inlet.
 
     Raises
     ------
@@ -407,8 +412,12 @@ def vehicle_challenge(
 
     sdf = signed_distance(occ, dx).astype(np.float64)
     height = np.broadcast_to(cell_centres(occ.shape[2], dx)[None, None, :], occ.shape)
-    tau = eddy_time_scale(mixing_length(height, sdf, dx, ESCUDIER_CAP * occ.shape[2] * dx),
-                          np.linalg.norm(u, axis=0), kk)
+    inflow = np.zeros(occ.shape[2]) if inflow_length_m is None else np.asarray(inflow_length_m, np.float64)
+    if inflow.shape != (occ.shape[2],) or not np.all(np.isfinite(inflow)) or inflow.min() < 0:
+        raise ValueError(f"vehicle challenge: inflow_length_m must be {occ.shape[2]} finite lengths >= 0 [m], "
+                         f"one per cell height, got shape {inflow.shape}")
+    length = gust_length(height, sdf, dx, ESCUDIER_CAP * occ.shape[2] * dx, np.broadcast_to(inflow, occ.shape))
+    tau = eddy_time_scale(length, np.linalg.norm(u, axis=0), kk)
     sigma_u = np.sqrt(2.0 * np.maximum(kk, 0.0) / 3.0)
     gust = c.gust * np.linalg.norm(vehicle.gust_gain(tau), axis=0) * sigma_u / v
 

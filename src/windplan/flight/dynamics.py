@@ -36,7 +36,7 @@ from typing import Any
 import numpy as np
 from numba import njit
 
-from windplan.challenge.turbulence import eddy_time_scale, mixing_length
+from windplan.challenge.turbulence import eddy_time_scale, gust_length
 from windplan.conventions import GRAVITY
 from windplan.geometry.interpolate import _trilinear
 
@@ -241,8 +241,9 @@ def fly_nominal(s0: np.ndarray, integral0: np.ndarray, ref: np.ndarray, n_settle
     ``ref`` is ``(n, 3, 3)``: position, velocity and acceleration set-points of every step
     (settle included; ``n - 1 - n_settle`` trajectory steps); ``normals`` ``(n, 3)`` the wind's
     standard normal draws in the order :class:`~windplan.flight.wind.CfdWind` makes them; the
-    wind ``grid`` is ``(nx, ny, nz, 5)`` u, v, w, k, building distance; ``fixed_length <= 0``
-    uses the mixing length capped at ``cap``; ``lost_step`` is the step whose time reaches an
+    wind ``grid`` is ``(nx, ny, nz, 6)`` u, v, w, k, building distance, inflow length (0: none);
+    ``fixed_length <= 0`` uses :func:`~windplan.challenge.turbulence.gust_length` (``cap`` caps the
+    mixing length where no inflow length is known); ``lost_step`` is the step whose time reaches an
     injected loss of tracking (-1: none).
 
     Returns ``(records, steps, outcome)``: ``records`` ``(steps, 13)`` x, v, q, w at each step's
@@ -269,7 +270,8 @@ def fly_nominal(s0: np.ndarray, integral0: np.ndarray, ref: np.ndarray, n_settle
                 step = t - t_prev
                 if step > 0:
                     speed = np.sqrt(row[0] ** 2 + row[1] ** 2 + row[2] ** 2)
-                    length = fixed_length if fixed_length > 0 else mixing_length(x[2] - origin[2], row[4], gdx, cap)
+                    length = fixed_length if fixed_length > 0 else gust_length(x[2] - origin[2], row[4], gdx, cap,
+                                                                               row[5])
                     decay = np.exp(-step / eddy_time_scale(length, speed, row[3]))
                     z = decay * z + np.sqrt(1.0 - decay * decay) * normals[i]
             t_prev = t

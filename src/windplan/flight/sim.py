@@ -233,8 +233,9 @@ class SimBackend:
         Log rate [Hz] (100), at most ``sim_rate_hz``.
     turbulence
         False flies in the mean field only.
-    length_scale_m, max_length_scale_m
-        Turbulence length scale options of :class:`~windplan.flight.wind.CfdWind`.
+    length_scale_m, max_length_scale_m, inflow_length_m
+        Turbulence length scale options of :class:`~windplan.flight.wind.CfdWind` (``inflow_length_m``:
+        the CFD inlet's ``L_u^x`` per cell height, None for a laminar or unknown inlet).
     vehicle_radius_m
         Prop-guard radius [m] for contacts (0.08: see :data:`DEFAULT_VEHICLE_RADIUS_M`).
     foot_m
@@ -279,6 +280,7 @@ class SimBackend:
         turbulence: bool = True,
         length_scale_m: float | None = None,
         max_length_scale_m: float | None = None,
+        inflow_length_m: np.ndarray | None = None,
         vehicle_radius_m: float = DEFAULT_VEHICLE_RADIUS_M,
         foot_m: float = DEFAULT_FOOT_M,
         position_ki: float | tuple[float, float, float] = DEFAULT_KI,
@@ -308,7 +310,8 @@ class SimBackend:
             raise FlightError(f"unknown sim engine {engine!r}; choose one of {list(ENGINES)}")
         self.engine = str(engine)
         self.wind = CfdWind(fields, dx, origin, occupancy=occupancy, turbulence=turbulence,
-                            length_scale_m=length_scale_m, max_length_scale_m=max_length_scale_m)
+                            length_scale_m=length_scale_m, max_length_scale_m=max_length_scale_m,
+                            inflow_length_m=inflow_length_m)
         self.dx, self.origin = _check_grid(dx, origin)
         self.occupancy = check_occupancy(occupancy, self.wind.shape)
         self._rp = _rotorpy()

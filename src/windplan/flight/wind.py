@@ -33,7 +33,7 @@ from typing import Any
 
 import numpy as np
 
-from windplan.challenge.turbulence import ESCUDIER_CAP, KAPPA, MIN_ADVECTION_SPEED, eddy_time_scale, mixing_length
+from windplan.challenge.turbulence import ESCUDIER_CAP, KAPPA, MIN_ADVECTION_SPEED, eddy_time_scale, gust_length
 from windplan.checks import check_number, check_vector
 from windplan.flight.errors import FlightError
 from windplan.geometry.interpolate import trilinear
@@ -66,6 +66,17 @@ def check_fields(fields: Any) -> np.ndarray:
         raise FlightError(f"turbulent kinetic energy k must be >= 0, got a minimum of {f[3].min():.3g} m^2/s^2 "
                           f"in {int(np.count_nonzero(f[3] < 0))} cells")
     return f
+
+
+def check_inflow_length(profile: Any, nz: int) -> np.ndarray | None:
+    """The inflow length profile ``(nz,)`` [m] as float64, all finite and > 0, or None; else :class:`FlightError`."""
+    if profile is None:
+        return None
+    p = np.asarray(profile, dtype=np.float64)
+    if p.shape != (nz,) or not np.all(np.isfinite(p)) or not np.all(p > 0):
+        raise FlightError(f"inflow_length_m must be {nz} finite lengths > 0 [m], one per cell height, "
+                          f"got shape {p.shape}")
+    return p
 
 
 def check_occupancy(occupancy: Any, shape: tuple[int, ...]) -> np.ndarray:
@@ -101,6 +112,11 @@ class CfdWind:
     max_length_scale_m
         Cap of the mixing length [m]; None (default) takes ``0.09`` times the domain height
         ``nz * dx`` (see :meth:`length_scale`).
+    inflow_length_m
+        ``(nz,)``: the CFD inlet turbulence's integral length ``L_u^x`` [m] at the cell heights
+        (:meth:`windplan.cfd.Inflow.turbulence_length`), which sets the gusts' length in open air
+        (:func:`~windplan.challenge.turbulence.gust_length`); None for a laminar inlet or an unknown
+        one (the mixing length).
     """
 
     def __init__(
@@ -114,6 +130,7 @@ class CfdWind:
         seed: int | np.random.Generator | None = 0,
         length_scale_m: float | None = None,
         max_length_scale_m: float | None = None,
+        inflow_length_m: np.ndarray | None = None,
     ) -> None:
         f = check_fields(fields)
         self.dx, self.origin = _check_grid(dx, origin)
@@ -126,13 +143,17 @@ class CfdWind:
         self.has_buildings = bool(occ.any())
         # without buildings this is the domain diagonal, a finite stand-in for "far"
         sdf = signed_distance(occ, self.dx).astype(np.float64)
-        # channels last, so that one gather per corner fetches u, v, w, k and the building distance
-        self._grid = np.ascontiguousarray(np.concatenate([f, sdf[None]], axis=0).transpose(1, 2, 3, 0))
+        self.inflow_length_m = check_inflow_length(inflow_length_m, self.shape[2])
+        inflow = np.zeros(self.shape) if self.inflow_length_m is None else np.broadcast_to(self.inflow_length_m,
+                                                                                            self.shape)
+        # channels last, so that one gather per corner fetches u, v, w, k, the building distance and the
+        # inflow's length at that height (0: none)
+        self._grid = np.ascontiguousarray(np.concatenate([f, sdf[None], inflow[None]], axis=0).transpose(1, 2, 3, 0))
         self.reset(seed)
 
     # --- the fields at points -----------------------------------------------------------------
     def _interp(self, points: np.ndarray) -> np.ndarray:
-        """``(n, 5)`` u, v, w, k, building distance at ``points`` ``(n, 3)`` [m] (clamped to the edge cells)."""
+        """``(n, 6)`` u, v, w, k, building distance, inflow length at ``points`` ``(n, 3)`` [m] (clamped to the edge cells)."""
         return trilinear(self._grid, points, self.origin, self.dx)
 
     @staticmethod
@@ -161,7 +182,7 @@ class CfdWind:
     def _length(self, p: np.ndarray, row: np.ndarray) -> np.ndarray:
         if self.length_scale_m is not None:
             return np.full(len(p), self.length_scale_m)
-        return mixing_length(p[:, 2] - self.origin[2], row[:, 4], self.dx, self.max_length_scale_m)
+        return gust_length(p[:, 2] - self.origin[2], row[:, 4], self.dx, self.max_length_scale_m, row[:, 5])
 
     def _tau(self, row: np.ndarray, length: np.ndarray) -> np.ndarray:
         return eddy_time_scale(length, np.linalg.norm(row[:, :3], axis=1), row[:, 3])
@@ -169,15 +190,14 @@ class CfdWind:
     def length_scale(self, points: np.ndarray) -> np.ndarray:
         """Eddy length scale ``l`` [m] at ``points`` ``(..., 3)``: shape ``(...)``.
 
-        ``length_scale_m`` when given; otherwise Prandtl's mixing length ``kappa d``
-        (``kappa = 0.41``) with ``d`` the smaller of the height above the floor and the
-        distance to the nearest building (interpolated signed distance of
-        :func:`windplan.geometry.sdf.signed_distance`), since eddies cannot be larger than
-        their distance to the wall that makes them; ``d`` is at least ``dx / 2`` (the grid's
-        first fluid cell centre), and ``l`` is capped by ``max_length_scale_m``, Escudier's
-        ``0.09 delta`` with the domain height as the boundary-layer depth ``delta`` by default
-        (0.27 m in the 3 m tunnel): away from walls eddies scale with the boundary layer, not
-        with the distance.
+        ``length_scale_m`` when given; otherwise :func:`~windplan.challenge.turbulence.gust_length`:
+        with ``inflow_length_m``, the inflow's ``L_u^x`` at the point's height limited to
+        ``kappa d`` beside buildings (``d`` the interpolated distance to the nearest one,
+        :func:`windplan.geometry.sdf.signed_distance`); without it, Prandtl's mixing length
+        ``kappa d`` with ``d`` the smaller of the height above the floor and the building distance,
+        at least ``dx / 2`` (the grid's first fluid cell centre), capped by ``max_length_scale_m``,
+        Escudier's ``0.09 delta`` with the domain height as the boundary-layer depth ``delta`` by
+        default.
         """
         p, lead = self._points(points)
         return self._length(p, self._interp(p)).reshape(lead)
@@ -185,11 +205,11 @@ class CfdWind:
     def time_scale(self, points: np.ndarray) -> np.ndarray:
         """OU correlation time ``tau`` [s] at ``points`` ``(..., 3)``: shape ``(...)``.
 
-        ``tau = l / max(|u| + sqrt(k), 0.1 m/s)``: Taylor's frozen turbulence, an eddy of size
-        ``l`` (:meth:`length_scale`) swept past the vehicle by the mean wind; ``sqrt(k)`` is the
-        eddies' own velocity scale, which takes over where the mean flow stalls (recirculation
-        behind buildings): short beside walls and the floor, where eddies are small, longer in the
-        free stream. The vehicle's own speed (0.5 m/s planned) is neglected against the wind's.
+        ``tau = l / max(sqrt(|u|^2 + 2k), 0.1 m/s)``: Taylor's frozen turbulence, an eddy of size
+        ``l`` (:meth:`length_scale`) swept past the vehicle at the rms advection speed, the mean
+        wind in free stream and the eddies' own ``sqrt(2k)`` where the mean flow stalls
+        (:func:`~windplan.challenge.turbulence.eddy_time_scale`). The vehicle's own speed is
+        neglected against the wind's.
         """
         p, lead = self._points(points)
         row = self._interp(p)
@@ -246,6 +266,8 @@ class CfdWind:
             "model": "trilinear mean + OU per component, sigma = sqrt(2k/3)" if self.turbulence else "trilinear mean",
             "length_scale_m": self.length_scale_m,
             "max_length_scale_m": self.max_length_scale_m,
-            "mixing_length": self.length_scale_m is None,
+            "mixing_length": self.length_scale_m is None and self.inflow_length_m is None,
+            "inflow_length_m": None if self.inflow_length_m is None else
+            [float(self.inflow_length_m.min()), float(self.inflow_length_m.max())],
             "buildings": self.has_buildings,
         }

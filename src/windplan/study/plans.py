@@ -60,7 +60,7 @@ class SceneCosts:
                 raise StudyError(f"plan {label} needs the surrogate's wind of {scene.name}")
             flow = {"cfd": scene.cfd, "surrogate": surrogate, None: None}[source]
             chosen = replace(here, compensate_wind=compensate) if challenge == "vehicle" else paper
-            costs[label] = chosen.source_cost(label, flow, scene.scene, v)
+            costs[label] = chosen.source_cost(label, flow, scene.scene, v, scene.inflow_length_m)
         return cls(scene, costs)
 
     def plan(self, label: str, start: np.ndarray, goal: np.ndarray) -> Any:

@@ -38,7 +38,8 @@ _WORKER: dict[str, Any] = {}
 def _init_worker(scene: StudyScene, spec: ChallengeSpec, labels: Sequence[str], surrogate: np.ndarray | None) -> None:
     s = scene.scene
     _WORKER["costs"] = SceneCosts.build(scene, spec, labels, surrogate)
-    _WORKER["sim"] = SimBackend(scene.cfd, s.occupancy, s.dx, s.origin, engine="compiled", wind_source=scene.name)
+    _WORKER["sim"] = SimBackend(scene.cfd, s.occupancy, s.dx, s.origin, engine="compiled", wind_source=scene.name,
+                                inflow_length_m=scene.inflow_length_m)
     _WORKER["paper_cfd"] = paper_field(scene.cfd, s, scene_spec(spec, scene).informed)
 
 

@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from windplan.cfd.flows import read_flow
+from windplan.cfd.flows import inflow_length, read_flow
 from windplan.geometry import Box, Scene
 from windplan.geometry.scenario import build_scene, corridor_of
 from windplan.study.errors import StudyError
@@ -72,6 +72,7 @@ class StudyScene:
     default_mission: Mission | None
     checkpoint: str | None
     sigma_m: float  # [m] the paper challenge's proximity kernel of the scenario
+    inflow_length_m: np.ndarray | None = None  # (nz,) the CFD inlet's turbulence length [m] (gusts); None: laminar
 
 
 def flow_path(name: str, flows_dir: Path, data_dir: Path) -> Path:
@@ -98,7 +99,7 @@ def load_scene(config: SceneConfig, flows_dir: Path, data_dir: Path) -> StudySce
         mission = (tuple(map(float, sc["start"])), tuple(map(float, sc["goal"])))
     return StudyScene(name, scene, corridor_of(sc), np.asarray(flow.fields, np.float64), float(sc["speed"]),
                       float(sc["wind_from_deg"]), dict(config.planner), mission, config.checkpoint,
-                      float(sc["proximity_sigma_m"]))
+                      float(sc["proximity_sigma_m"]), inflow_length(flow))
 
 
 @dataclass(frozen=True)

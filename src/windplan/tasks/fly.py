@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
-from windplan.cfd.flows import read_flow
+from windplan.cfd.flows import inflow_length, read_flow
 from windplan.challenge import ChallengeWeights, flight_challenge
 from windplan.errors import plural
 from windplan.flight import FlightBackend, FlightError, FlightLog, Geofence
@@ -51,6 +51,7 @@ class Wind:
     origin: np.ndarray
     speed: float
     wind_from_deg: float
+    inflow_length_m: np.ndarray | None = None  # (nz,) the CFD inlet's turbulence length [m]; None: laminar
 
 
 def plan_files(spec: Any) -> list[Path]:
@@ -108,7 +109,7 @@ def read_wind(cfg_path: Any, plan: Plan, data_dir: str | os.PathLike[str]) -> Wi
         raise FlyTaskError(str(exc)) from exc
     a = sample.attrs
     return Wind(path, sample.fields.astype(np.float64), sample.occupancy, float(a["dx"]),
-                np.asarray(a["origin"], float), float(a["speed"]), float(a["wind_from_deg"]))
+                np.asarray(a["origin"], float), float(a["speed"]), float(a["wind_from_deg"]), inflow_length(sample))
 
 
 def scoring_weights(plans: dict[str, Plan]) -> ChallengeWeights:
@@ -141,7 +142,7 @@ def make_backend(spec: DictConfig, wind: Wind) -> FlightBackend:
         backend = hydra.utils.instantiate(spec)
         if isinstance(backend, functools.partial):
             backend = backend(wind.fields, wind.occupancy, dx=wind.dx, origin=wind.origin,
-                              wind_source=f"cfd: {wind.path}")
+                              wind_source=f"cfd: {wind.path}", inflow_length_m=wind.inflow_length_m)
     except InstantiationException as exc:
         cause = exc.__cause__
         if isinstance(cause, FlightError):

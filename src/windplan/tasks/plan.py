@@ -26,8 +26,10 @@ from typing import Any
 import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
+from windplan.cfd.inflow import Inflow
 from windplan.challenge import NoFlyZone, no_fly_zone
 from windplan.challenge.spec import ChallengeSpec
+from windplan.conventions import cell_centres
 from windplan.geometry import Box, Scene
 from windplan.geometry.frame import TileFrame, tile_frame
 from windplan.geometry.scenario import build_scene, corridor_of
@@ -139,13 +141,16 @@ def compute(cfg: DictConfig) -> PlanResult:
     chosen = challenge_spec(cfg)
     planner = OmegaConf.to_container(cfg.planner, resolve=True)
     flows, cfd = _winds(cfg, selected_sources(cfg), scene, speed, wind_from)
+    # The gusts' length scale comes from the scenario's inlet turbulence (the CFD is made with it).
+    gusts = Inflow(speed, **spec.get("inflow", {})).turbulence_length(cell_centres(scene.shape[2], scene.dx))
     costs = []
     for source, flow in flows.items():
         try:
-            costs.append(chosen.source_cost(source, flow, scene, planner["v_max"]))
+            costs.append(chosen.source_cost(source, flow, scene, planner["v_max"], gusts))
         except ValueError as exc:
             raise PlanTaskError(f"the {source} field cannot make a challenge field: {exc}") from exc
-    judge = None if cfd is None else Judge(*chosen.field(cfd, scene, planner["v_max"]), scene, planner["clearance_m"])
+    judge = None if cfd is None else Judge(*chosen.field(cfd, scene, planner["v_max"], gusts), scene,
+                                           planner["clearance_m"])
     # fly.py scores every plan on the CFD field with the informed weights and reads the wind from cfd_flow.
     record = Provenance(
         scenario=scene.name, scenario_option=scenario_option(cfg), speed=speed, wind_from_deg=wind_from,
