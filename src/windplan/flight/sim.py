@@ -246,8 +246,9 @@ class SimBackend:
         Log rate [Hz] (100), at most ``sim_rate_hz``.
     turbulence
         False flies in the mean field only.
-    length_scale_m, max_length_scale_m
-        Turbulence length scale options of :class:`~windplan.flight.wind.CfdWind`.
+    length_scale_m, max_length_scale_m, inflow_length_m
+        Turbulence length scale options of :class:`~windplan.flight.wind.CfdWind` (``inflow_length_m``:
+        the CFD inlet's ``L_u^x`` per cell height, None for a laminar or unknown inlet).
     vehicle
         The vehicle flown (:class:`~windplan.challenge.vehicle.VehicleModel`, or its ``conf/vehicle``
         entry as a dict); None: the Crazyflie 2.1 Brushless.
@@ -298,6 +299,7 @@ class SimBackend:
         turbulence: bool = True,
         length_scale_m: float | None = None,
         max_length_scale_m: float | None = None,
+        inflow_length_m: np.ndarray | None = None,
         vehicle: VehicleModel | Mapping[str, Any] | None = None,
         perturbation: Mapping[str, float] | None = None,
         vehicle_radius_m: float | None = None,
@@ -333,7 +335,8 @@ class SimBackend:
             raise FlightError(f"unknown sim engine {engine!r}; choose one of {list(ENGINES)}")
         self.engine = str(engine)
         self.wind = CfdWind(fields, dx, origin, occupancy=occupancy, turbulence=turbulence,
-                            length_scale_m=length_scale_m, max_length_scale_m=max_length_scale_m)
+                            length_scale_m=length_scale_m, max_length_scale_m=max_length_scale_m,
+                            inflow_length_m=inflow_length_m)
         self.dx, self.origin = _check_grid(dx, origin)
         self.occupancy = check_occupancy(occupancy, self.wind.shape)
         self._rp = _rotorpy()
