@@ -35,6 +35,7 @@ inflow:
   turbulence: en1991    # the atmosphere of EN 1991-1-4 over z0 (windplan.cfd.turbulence; null = laminar)
 proximity_sigma_m: 8.0    # [m] width of the challenge's obstacle-proximity kernel
 clearance_m: 2.0          # [m] kept from buildings and the floor
+geofence_margin_m: 5.0    # [m] the flight study's fence: the corridor grown by a few of a 1 kg quad's gusty-air errors
 v_max: 5.0                # [m/s] a small multicopter's cruise in a city
 a_max: 2.0                # [m/s^2]
 poly4d_error_m: null      # city-scale flights do not fit a Crazyflie's 31 pieces: no Poly4D export

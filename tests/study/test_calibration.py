@@ -5,7 +5,8 @@ from __future__ import annotations
 import json
 
 import pytest
-from study_helpers import DATA, PAPER, record
+import yaml
+from study_helpers import DATA, PAPER, ROOT, record
 
 from windplan.challenge.vehicle import VehicleCoefficients, VehicleModel, load_calibration
 from windplan.study import StudyError, calibrate, choose, coefficient_grid, score_candidate
@@ -65,9 +66,16 @@ def test_calibration_flies_every_candidate_and_writes_a_loadable_file(scenario1_
     assert saved["scenes"] == ["scenario1"] and saved["candidates"] == table
 
 
-def test_only_the_vehicle_the_simulator_flies_can_be_calibrated_on_its_flights(scenario1_config, tmp_path):
-    with pytest.raises(StudyError, match=r"vehicle 'other' is not what the simulator flies \(differs in \['mass_kg', 'name'\]\)"):
-        calibrate([scenario1_config], tmp_path / "cal", vehicle=VehicleModel(name="other", mass_kg=0.03),
-                  informed=PAPER, grid={"time_weight_m": [0.03]}, missions=1, seed=1, workers=1, flows_dir=tmp_path,
-                  data_dir=DATA, progress=False)
-    assert not (tmp_path / "cal").exists()
+def test_a_calibration_flies_its_own_vehicle_and_holds_at_its_scale_only(scenario1_config, tmp_path):
+    cf2 = VehicleModel.from_dict(yaml.safe_load((ROOT / "conf" / "vehicle" / "crazyflie_2.yaml").read_text()))
+    calibration, _ = calibrate([scenario1_config], tmp_path / "cal", vehicle=cf2, informed=PAPER,
+                               grid={"time_weight_m": [0.03]}, missions=1, seed=1, workers=1, flows_dir=tmp_path,
+                               data_dir=DATA, progress=False)
+    for study in ("naive", "candidate-time_weight_m=0.03"):  # the naive plans are flown by the same vehicle
+        header = json.loads((tmp_path / "cal" / study / "study.json").read_text())
+        assert header["calibration"]["vehicle"]["name"] == "crazyflie_2"
+    assert calibration.vehicle == cf2 and calibration.scales_m == [0.125] and calibration.holds_at(0.125)
+    with pytest.raises(ValueError, match=r"vehicle 'crazyflie_2' has no calibration at this scenario's scale \(dx = 4 m; "
+                                         r"its calibration is for 0.125 m\): run `python bench/flight_study.py "
+                                         r"calibrate --vehicle crazyflie_2"):
+        calibration.check_scale(4.0)

@@ -438,6 +438,24 @@ class Calibration:
         with atomic_path(path) as tmp:
             tmp.write_text(json.dumps(data, indent=1) + "\n", encoding="utf-8")
 
+    @property
+    def scales_m(self) -> list[float]:
+        """The grid spacings [m] of the scenes it was fitted on (its scale: 0.125 m the tunnel, 4 m a city)."""
+        return [float(v) for v in self.provenance.get("dx_m", [])]
+
+    def holds_at(self, dx: float) -> bool:
+        """Whether it was fitted at the scale of a grid of spacing ``dx`` [m]."""
+        return any(math.isclose(float(dx), v, rel_tol=1e-6) for v in self.scales_m)
+
+    def check_scale(self, dx: float) -> None:
+        """A one-line ValueError naming the calibrate command unless it was fitted at ``dx`` [m]."""
+        if not self.holds_at(dx):
+            fitted = ", ".join(f"{v:g} m" for v in self.scales_m) or "no recorded scale"
+            raise ValueError(f"vehicle {self.vehicle.name!r} has no calibration at this scenario's scale (dx = "
+                             f"{float(dx):g} m; its calibration is for {fitted}): run `python bench/flight_study.py "
+                             f"calibrate --vehicle {self.vehicle.name} --set <a calibration set at {float(dx):g} m>` "
+                             f"(conf/study.yaml)")
+
 
 def load_calibration(path: str | os.PathLike[str], vehicle: VehicleModel | None = None) -> Calibration:
     """Read a calibration written by :meth:`Calibration.save`.
@@ -452,7 +470,8 @@ def load_calibration(path: str | os.PathLike[str], vehicle: VehicleModel | None 
     """
     name = os.fspath(path)
     data = read_json(name, "vehicle calibration",
-                     missing=f"no vehicle calibration at {name!r}; run `python bench/flight_study.py calibrate`")
+                     missing=f"no vehicle calibration at {name!r}; run `python bench/flight_study.py calibrate"
+                             f"{'' if vehicle is None else f' --vehicle {vehicle.name}'}`")
     if not isinstance(data, dict) or data.get("format") != CALIBRATION_FORMAT or data.get("version") != CALIBRATION_VERSION:
         raise ValueError(f"{name!r} is not a {CALIBRATION_FORMAT} version {CALIBRATION_VERSION} file")
     try:
@@ -463,7 +482,7 @@ def load_calibration(path: str | os.PathLike[str], vehicle: VehicleModel | None 
     if vehicle is not None and model != vehicle:
         differ = sorted(k for k, v in vehicle.as_dict().items() if model.as_dict().get(k) != v)
         raise ValueError(f"vehicle calibration {name!r} was fitted for another vehicle (differs in {differ}); "
-                         f"recalibrate with `python bench/flight_study.py calibrate`")
+                         f"recalibrate with `python bench/flight_study.py calibrate --vehicle {vehicle.name}`")
     return Calibration(model, coefficients, dict(data.get("provenance", {})))
 
 

@@ -14,31 +14,31 @@ and the task layer (:mod:`windplan.tasks.study`) drive it.
 * :mod:`~windplan.study.calibration`: the coefficient grid and the rule that picks the calibration.
 """
 
-from windplan.study.calibration import GRID, MAX_TIME_RATIO, calibrate, choose, coefficient_grid, score_candidate
+from windplan.study.calibration import MAX_TIME_RATIO, calibrate, choose, coefficient_grid, score_candidate
 from windplan.study.errors import StudyError
 from windplan.study.journal import STUDY_FORMAT, read_records
 from windplan.study.missions import draw_missions, mission_jobs
 from windplan.study.plans import LABELS, PLANS, SceneCosts
 from windplan.study.report import markdown, plot_study
 from windplan.study.runner import run_study
-from windplan.study.scenes import SCENE_SETS, SceneConfig, StudyRequest, StudyScene, flow_path, load_scene
+from windplan.study.scenes import SceneConfig, SceneSet, StudyRequest, StudyScene, check_protocol, flow_path, load_scene
 from windplan.study.statistics import TIE_M, bootstrap_mean_ci, paired_rows, scene_groups, summarise_study
 
 __all__ = [
-    "GRID",
     "LABELS",
     "MAX_TIME_RATIO",
     "PLANS",
-    "SCENE_SETS",
     "STUDY_FORMAT",
     "TIE_M",
     "SceneConfig",
     "SceneCosts",
+    "SceneSet",
     "StudyError",
     "StudyRequest",
     "StudyScene",
     "bootstrap_mean_ci",
     "calibrate",
+    "check_protocol",
     "choose",
     "coefficient_grid",
     "draw_missions",

@@ -6,8 +6,9 @@ are best by :func:`choose`: the lowest mean displacement relative to the naive p
 same missions, among the candidates that fly at most :data:`MAX_TIME_RATIO` the naive flight
 time and :data:`MAX_OMEGA_RATIO` its mean angular velocity, with no more contacts and no more
 fail-safes (a fail-safe is a failed mission, :mod:`windplan.study.statistics`). The result is written to ``data/calibration/<vehicle>.json`` with
-the scenes, missions and the score of every candidate. Scenes used here must not be studied
-(:data:`windplan.study.scenes.SCENE_SETS`).
+the scenes, their grid spacing (the scale it holds at), missions and the score of every
+candidate. The grid and the scenes are the protocol's (``conf/study.yaml``); a test set is never
+calibrated on (:func:`windplan.study.scenes.check_protocol`).
 """
 
 from __future__ import annotations
@@ -28,8 +29,6 @@ from windplan.study.statistics import compare, paired_rows
 
 log = logging.getLogger(__name__)
 
-#: The candidate coefficients ``bench/flight_study.py calibrate`` flies (the others stay at their first-principles values).
-GRID = {"smoothing": [0.0, 0.25, 0.5], "time_weight_m": [0.003, 0.01, 0.03], "contact_weight_m_s": [0.0, 0.05, 0.2]}
 #: A calibration candidate may fly at most this much longer than the naive plans ...
 MAX_TIME_RATIO = 1.25
 #: ... and with at most this much of their mean angular velocity.
@@ -84,15 +83,12 @@ def calibrate(scenes: Sequence[SceneConfig], out: Path, *, vehicle: VehicleModel
     """Fly every candidate of ``grid`` on the missions of the training ``scenes`` (each candidate a resumable
     study under ``out/candidate-<values>``, the naive plans once under ``out/naive``) and return the best
     calibration with every candidate's score."""
-    flown = VehicleModel()  # rotorpy's Crazyflie 2.1 Brushless with the simulator's loop: what backend=sim flies
-    if vehicle != flown:
-        differ = sorted(k for k, v in vehicle.as_dict().items() if flown.as_dict().get(k) != v)
-        raise StudyError(f"vehicle {vehicle.name!r} is not what the simulator flies (differs in {differ}): its "
-                         f"flights cannot calibrate it; the simulator flies {flown.name!r} only")
     candidates = coefficient_grid(grid, base or VehicleCoefficients())
     study = {"missions": missions, "seed": seed, "workers": workers, "flows_dir": flows_dir, "data_dir": data_dir,
              "default_trials": 0, "progress": progress}
-    naive = run_study(scenes, out / "naive", spec=ChallengeSpec("paper", informed), labels=("naive",), **study)
+    # the naive plans do not depend on the coefficients: flown once, by the same vehicle
+    naive = run_study(scenes, out / "naive", spec=ChallengeSpec("vehicle", informed, Calibration(vehicle, candidates[0])),
+                      labels=("naive",), **study)
     reference = {(r["scene"], r["mission"]): r["plans"]["naive"] for r in naive}
     table = []
     for i, coefficients in enumerate(candidates):
@@ -107,7 +103,8 @@ def calibrate(scenes: Sequence[SceneConfig], out: Path, *, vehicle: VehicleModel
                  row["coefficients"], row["displacement_ratio"], row["flight_time_ratio"], row["contacts"],
                  row["naive_contacts"])
     best = choose(table)
+    dx = sorted({float(c.scenario["dx"]) for c in scenes})
     provenance = {"source": "calibrated on simulated flights (windplan.study.calibration.calibrate)",
-                  "scenes": [c.name for c in scenes], "missions_per_scene": int(missions), "seed": int(seed),
+                  "scenes": [c.name for c in scenes], "dx_m": dx, "missions_per_scene": int(missions), "seed": int(seed),
                   "rule": RULE, "grid": {k: list(map(float, v)) for k, v in grid.items()}, "candidates": table}
     return Calibration(vehicle, VehicleCoefficients(**best["coefficients"]), provenance), table

@@ -1,7 +1,8 @@
 """Random missions of a study scene: a start and a goal in safe air inside its corridor, drawn reproducibly.
 
 A start and a goal lie at fluid cell centres inside the scene's corridor, at least
-``clearance + dx`` from buildings and the floor and at least ``min_distance_m`` apart, drawn
+``clearance + dx`` from buildings and the floor and at least :data:`MIN_DISTANCE_CELLS` cells apart
+(1.5 m in the tunnel, 48 m over a city), drawn
 from ``numpy.random.default_rng((seed, crc32(scene)))`` in order: the same scene and seed give
 the same missions whatever else is studied.
 """
@@ -18,17 +19,17 @@ from windplan.geometry.sdf import signed_distance
 from windplan.study.errors import StudyError
 from windplan.study.scenes import StudyScene
 
-#: [m] the least distance between a mission's start and goal.
-MIN_DISTANCE_M = 1.5
+#: The least distance between a mission's start and goal, in cells of the scene's grid.
+MIN_DISTANCE_CELLS = 12
 #: Seeds of the random missions start here (mission ``i`` flies with ``seed + RANDOM_SEED_OFFSET + i``),
 #: apart from the seeds of a scenario's own mission (``seed + trial``).
 RANDOM_SEED_OFFSET = 1000
 
 
-def draw_missions(scene: StudyScene, n: int, seed: int, min_distance_m: float = MIN_DISTANCE_M
-                  ) -> list[tuple[np.ndarray, np.ndarray]]:
+def draw_missions(scene: StudyScene, n: int, seed: int) -> list[tuple[np.ndarray, np.ndarray]]:
     """``n`` random (start, goal) pairs [m] of the scene (see the module docstring)."""
     s = scene.scene
+    min_distance_m = MIN_DISTANCE_CELLS * s.dx
     clearance = float(scene.planner["clearance_m"]) + s.dx
     centres = [cell_centres(s.shape[i], s.dx, s.origin[i]) for i in range(3)]
     xyz = np.stack(np.meshgrid(*centres, indexing="ij"), axis=-1)

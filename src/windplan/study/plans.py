@@ -1,11 +1,13 @@
 """The plans a study compares and one mission flown with all of them.
 
 Every mission is planned with each of :data:`PLANS` (a label, its challenge, its wind source,
-whether it commands the wind-compensated curve); the costs of one scene are built once
+how it commands the wind-compensated curve); the costs of one scene are built once
 (:class:`SceneCosts`, by :meth:`~windplan.challenge.spec.ChallengeSpec.source_cost`, the rule
 ``plan.py`` uses) and every plan is made by :func:`~windplan.planning.sources.plan_source`.
 The plans of one mission and trial fly with the same seed (common random numbers): their
-difference is the plans'.
+difference is the plans'. With perturbed vehicles (:func:`fly_mission`'s ``variants``) the plans of
+:data:`VARIANT_LABELS` fly once more per variant, the same plans: the planner knows only its
+nominal vehicle.
 """
 
 from __future__ import annotations
@@ -25,12 +27,17 @@ from windplan.study.errors import StudyError
 from windplan.study.journal import flight_record
 from windplan.study.scenes import StudyScene
 
-#: The plans of every mission: (label, challenge, wind source, wind-compensated command). ``vehicle_cfd_path``
-#: is the vehicle-aware path without the compensation: what the path alone gains.
-PLANS = (("naive", "paper", None, False), ("paper_cfd", "paper", "cfd", False),
-         ("vehicle_cfd_path", "vehicle", "cfd", False), ("vehicle_cfd", "vehicle", "cfd", True),
-         ("vehicle_surrogate", "vehicle", "surrogate", True))
+#: The plans of every mission: (label, challenge, wind source, compensation model or None). ``naive_compensated``
+#: is the naive path compensated for still air (the vehicle's own drag and lag: what the model gains without any
+#: wind); ``vehicle_cfd_path`` the vehicle-aware path without compensation (what the path alone gains);
+#: ``vehicle_cfd_linear`` the previous, linear compensation (the measured comparison of the two models).
+PLANS = (("naive", "paper", None, None), ("naive_compensated", "paper", None, "rollout"),
+         ("paper_cfd", "paper", "cfd", None), ("vehicle_cfd_path", "vehicle", "cfd", None),
+         ("vehicle_cfd_linear", "vehicle", "cfd", "linear"), ("vehicle_cfd", "vehicle", "cfd", "rollout"),
+         ("vehicle_surrogate", "vehicle", "surrogate", "rollout"))
 LABELS = tuple(p[0] for p in PLANS)
+#: The plans that also fly with perturbed vehicles.
+VARIANT_LABELS = ("naive", "vehicle_cfd", "vehicle_surrogate")
 
 
 def scene_spec(spec: ChallengeSpec, scene: StudyScene) -> ChallengeSpec:
@@ -53,14 +60,22 @@ class SceneCosts:
         paper = ChallengeSpec("paper", here.informed)
         v = float(scene.planner["v_max"])
         costs = {}
-        for label, challenge, source, compensate in PLANS:
+        for label, challenge, source, model in PLANS:
             if label not in labels:
                 continue
             if source == "surrogate" and surrogate is None:
                 raise StudyError(f"plan {label} needs the surrogate's wind of {scene.name}")
             flow = {"cfd": scene.cfd, "surrogate": surrogate, None: None}[source]
-            chosen = replace(here, compensate_wind=compensate) if challenge == "vehicle" else paper
-            costs[label] = chosen.source_cost(label, flow, scene.scene, v, scene.inflow_length_m)
+            chosen = (replace(here, compensate_wind=model is not None, compensation_model=model or "rollout")
+                      if challenge == "vehicle" else paper)
+            cost = chosen.source_cost(label, flow, scene.scene, v, scene.inflow_length_m)
+            if challenge == "paper" and model is not None:  # the naive path, compensated for still air
+                if spec.calibration is None:
+                    raise StudyError(f"plan {label} needs the vehicle model of a vehicle-aware spec")
+                still = np.zeros((3, *scene.scene.shape))
+                cost = replace(cost, compensation={"wind": still, "vehicle": spec.calibration.vehicle,
+                                                   "compensation_model": model})
+            costs[label] = cost
         return cls(scene, costs)
 
     def plan(self, label: str, start: np.ndarray, goal: np.ndarray) -> Any:
@@ -71,13 +86,22 @@ class SceneCosts:
 
 
 def fly_mission(costs: SceneCosts, sim: SimBackend, paper_cfd: np.ndarray, start: np.ndarray, goal: np.ndarray,
-                seeds: Sequence[int]) -> dict[str, Any]:
+                seeds: Sequence[int], variants: dict[str, SimBackend] | None = None) -> dict[str, Any]:
     """Plan the mission with every cost of ``costs`` and fly each plan once per seed: the records per plan.
 
     A plan the planner refuses (e.g. an end point too close to a wall) is recorded with its
-    error instead of flights.
+    error instead of flights. ``variants`` (name -> a simulator of a perturbed vehicle) fly the
+    plans of :data:`VARIANT_LABELS` again, with the same seeds, under ``plan["variants"][name]``.
     """
     s = costs.scene.scene
+
+    def flown(backend: SimBackend, plan: Any) -> list[dict[str, Any]]:
+        out = []
+        for seed in seeds:
+            log = backend.fly(plan, seed=int(seed))
+            out.append(flight_record(score_flight(log, paper_cfd, s.dx, s.origin), log, int(seed)))
+        return out
+
     out: dict[str, Any] = {}
     for label in costs.costs:
         try:
@@ -85,10 +109,9 @@ def fly_mission(costs: SceneCosts, sim: SimBackend, paper_cfd: np.ndarray, start
         except PlanningError as exc:
             out[label] = {"error": str(exc)}
             continue
-        flights = []
-        for seed in seeds:
-            log = sim.fly(plan, seed=int(seed))
-            flights.append(flight_record(score_flight(log, paper_cfd, s.dx, s.origin), log, int(seed)))
         length = float(np.linalg.norm(np.diff(plan.waypoints, axis=0), axis=1).sum())
-        out[label] = {"length_m": length, "flights": flights}
+        out[label] = {"length_m": length, "flights": flown(sim, plan),
+                      "wind_compensation": plan.provenance.wind_compensation}
+        if variants and label in VARIANT_LABELS:
+            out[label]["variants"] = {name: flown(backend, plan) for name, backend in variants.items()}
     return out

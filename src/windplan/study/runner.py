@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from windplan.challenge.spec import ChallengeSpec, paper_field
+from windplan.flight.errors import FlightError
 from windplan.flight.sim import SimBackend
 from windplan.study.errors import StudyError
 from windplan.study.journal import STUDY_FORMAT, append_record, check_header, read_records
@@ -35,33 +36,63 @@ SurrogateWind = Callable[[StudyScene], np.ndarray]
 _WORKER: dict[str, Any] = {}
 
 
-def _init_worker(scene: StudyScene, spec: ChallengeSpec, labels: Sequence[str], surrogate: np.ndarray | None) -> None:
+def perturbation(name: str) -> dict[str, float]:
+    """``"mass=1.1"`` or ``"drag=0.7"`` (or both, ``"mass=1.1,drag=0.7"``) as the simulator's perturbation; StudyError
+    names a bad one."""
+    out: dict[str, float] = {}
+    for part in str(name).split(","):
+        key, _, value = part.partition("=")
+        try:
+            out[key.strip()] = float(value)
+        except ValueError:
+            raise StudyError(f"perturbation {name!r}: give mass=<factor> and/or drag=<factor>") from None
+    return out
+
+
+def simulators(scene: StudyScene, spec: ChallengeSpec, perturbations: Sequence[str] = ()
+               ) -> tuple[SimBackend, dict[str, SimBackend]]:
+    """The compiled simulator of a scene flying the spec's vehicle, and one per perturbed vehicle (StudyError names a
+    bad or non-physical perturbation)."""
     s = scene.scene
+    vehicle = None if spec.calibration is None else spec.calibration.vehicle
+    common = {"engine": "compiled", "wind_source": scene.name, "inflow_length_m": scene.inflow_length_m,
+              "vehicle": vehicle, "geofence_margin_m": scene.geofence_margin_m}
+    try:
+        variants = {name: SimBackend(scene.cfd, s.occupancy, s.dx, s.origin, perturbation=perturbation(name), **common)
+                    for name in perturbations}
+    except FlightError as exc:
+        raise StudyError(str(exc)) from None
+    return SimBackend(scene.cfd, s.occupancy, s.dx, s.origin, **common), variants
+
+
+def _init_worker(scene: StudyScene, spec: ChallengeSpec, labels: Sequence[str], surrogate: np.ndarray | None,
+                 perturbations: Sequence[str] = ()) -> None:
     _WORKER["costs"] = SceneCosts.build(scene, spec, labels, surrogate)
-    _WORKER["sim"] = SimBackend(scene.cfd, s.occupancy, s.dx, s.origin, engine="compiled", wind_source=scene.name,
-                                inflow_length_m=scene.inflow_length_m)
-    _WORKER["paper_cfd"] = paper_field(scene.cfd, s, scene_spec(spec, scene).informed)
+    _WORKER["sim"], _WORKER["variants"] = simulators(scene, spec, perturbations)
+    _WORKER["paper_cfd"] = paper_field(scene.cfd, scene.scene, scene_spec(spec, scene).informed)
 
 
 def _work(job: dict[str, Any]) -> dict[str, Any]:
     w = _WORKER
     plans = fly_mission(w["costs"], w["sim"], w["paper_cfd"], np.asarray(job["start"]), np.asarray(job["goal"]),
-                        job["seeds"])
+                        job["seeds"], w["variants"])
     return job | {"plans": plans}
 
 
 def run_jobs(scene: StudyScene, spec: ChallengeSpec, labels: Sequence[str], jobs: list[dict[str, Any]],
-             workers: int, on_done: Callable[[dict[str, Any]], None], surrogate: np.ndarray | None = None) -> None:
+             workers: int, on_done: Callable[[dict[str, Any]], None], surrogate: np.ndarray | None = None,
+             perturbations: Sequence[str] = ()) -> None:
     """Fly ``jobs`` (dicts with start, goal, seeds) of one scene on ``workers`` processes; ``on_done``
     gets each finished job with its ``plans`` in the order they finish."""
     if not jobs:
         return
+    args = (scene, spec, labels, surrogate, tuple(perturbations))
     if workers <= 1:
-        _init_worker(scene, spec, labels, surrogate)
+        _init_worker(*args)
         for job in jobs:
             on_done(_work(job))
         return
-    with ProcessPoolExecutor(workers, initializer=_init_worker, initargs=(scene, spec, labels, surrogate)) as pool:
+    with ProcessPoolExecutor(workers, initializer=_init_worker, initargs=args) as pool:
         for result in pool.map(_work, jobs):
             on_done(result)
 
@@ -73,21 +104,28 @@ class _Stop(Exception):
 def run_study(scenes: Sequence[SceneConfig], out: Path, *, spec: ChallengeSpec, missions: int, seed: int,
               workers: int, flows_dir: Path, data_dir: Path, surrogate: SurrogateWind | None = None,
               checkpoint: str | None = None, default_trials: int = 3, labels: Sequence[str] = LABELS,
-              progress: bool = True, stop_after: int | None = None) -> list[dict[str, Any]]:
+              progress: bool = True, stop_after: int | None = None, perturbations: Sequence[str] = (),
+              scene_set: dict[str, Any] | None = None) -> list[dict[str, Any]]:
     """Run (or resume) a paired study of ``scenes`` into ``out``; returns every finished mission record.
 
     ``surrogate`` gives the surrogate's wind of a scene for the ``vehicle_surrogate`` plans
-    (``checkpoint`` names it in ``study.json``); ``stop_after`` stops after that many newly
-    flown missions (for tests of resuming).
+    (``checkpoint`` names it in ``study.json``); ``perturbations`` (``"mass=1.1"``, ...) fly the plans
+    of :data:`~windplan.study.plans.VARIANT_LABELS` also with those perturbed vehicles;
+    ``scene_set`` (the protocol's set, as plain data) is recorded in ``study.json``; ``stop_after``
+    stops after that many newly flown missions (for tests of resuming).
     """
     from tqdm.auto import tqdm
 
     loaded = [load_scene(config, flows_dir, data_dir) for config in scenes]  # every scene checked first
+    for name in perturbations:
+        simulators(loaded[0], spec, [name])  # a bad perturbation is refused before anything is written
     header = {"format": STUDY_FORMAT, "scenes": [c.name for c in scenes], "missions": int(missions), "seed": int(seed),
               "default_trials": int(default_trials), "plans": [list(p) for p in PLANS if p[0] in labels],
               "calibration": None if spec.calibration is None else {
                   "vehicle": spec.calibration.vehicle.as_dict(), "coefficients": spec.calibration.coefficients.as_dict()},
-              "paper_weights": spec.informed.as_dict(), "checkpoint": checkpoint}
+              "paper_weights": spec.informed.as_dict(), "checkpoint": checkpoint,
+              "compensation_model": spec.compensation_model, "perturbations": list(perturbations),
+              "scene_set": scene_set}
     check_header(out, header)
     path = out / "missions.jsonl"
     records = read_records(path)
@@ -113,7 +151,8 @@ def run_study(scenes: Sequence[SceneConfig], out: Path, *, spec: ChallengeSpec, 
             need_surrogate = "vehicle_surrogate" in labels and todo[sc.name]
             if need_surrogate and surrogate is None:
                 raise StudyError("the vehicle_surrogate plans need the surrogate's wind: give a checkpoint")
-            run_jobs(sc, spec, labels, todo[sc.name], workers, keep, surrogate(sc) if need_surrogate else None)
+            run_jobs(sc, spec, labels, todo[sc.name], workers, keep, surrogate(sc) if need_surrogate else None,
+                     perturbations)
     except _Stop:
         pass
     finally:
