@@ -52,9 +52,11 @@ perturbations: ["mass=0.9", "mass=1.1", "drag=0.7", "drag=1.3"]
 flows:
   tunnel: ["schedule.flow_throughs=[60,1,0.02]", "schedule.converge={targets:{u:0.01,k:0.1}}"]
   city: ["schedule.flow_throughs=[40,1,0.02]", "schedule.converge={targets:{u:0.03,k:0.1}}"]
-# Map tiles: the scenario entry of each extract and the tile's grid (the dataset-v3 city samples').
+# Map tiles: the scenario entry of each extract and the tile's grid (the dataset-v3 city samples'), at 3 m/s at 10 m
+# (about 5 m/s at 100 m): the 1 kg SIH quad-X (SIH_KDV = 1 N/(m/s)) leans 45 degrees against 9 m/s, and the
+# scenarios' 5 m/s at 10 m blows 8 m/s aloft, beyond what it holds in gusts (measured: docs/flight_challenge.md).
 tiles:
   extracts: {helsinki_centre: helsinki, kotka: kotka}
   footprint: 120.0
   shape: [64, 64, 32]
-  speed: 5.0
+  speed: 3.0

@@ -39,3 +39,4 @@ geofence_margin_m: 5.0    # [m] the flight study's fence: the corridor grown by 
 v_max: 5.0                # [m/s] a small multicopter's cruise in a city
 a_max: 2.0                # [m/s^2]
 poly4d_error_m: null      # city-scale flights do not fit a Crazyflie's 31 pieces: no Poly4D export
+vehicle: px4_sihsim_quadx # the scenario's vehicle (conf/vehicle), what challenge=auto plans for

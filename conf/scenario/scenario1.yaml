@@ -25,3 +25,4 @@ clearance_m: 0.1          # [m] vehicle radius with prop guards plus a margin
 v_max: 0.5                # [m/s] a Crazyflie in the tunnel
 a_max: 1.0                # [m/s^2]
 poly4d_error_m: 0.02      # [m] Crazyflie Poly4D pieces within 2 cm of the trajectory
+vehicle: crazyflie_brushless   # the scenario's vehicle (conf/vehicle), what challenge=auto plans for

@@ -34,17 +34,24 @@ def test_every_conf_vehicle_is_its_rotorpy_airframe_with_rotorpy_s_position_gain
 
     from rotorpy.controllers.quadrotor_control import SE3Control
 
-    params = importlib.import_module(f"rotorpy.vehicles.{module}").quad_params
+    params = dict(importlib.import_module(f"rotorpy.vehicles.{module}").quad_params)
     control = SE3Control(params)
     conf = VehicleModel.from_dict(yaml.safe_load((CONF / "vehicle" / f"{name}.yaml").read_text()))
+    if name == "px4_sihsim_quadx":  # PX4 SIH's first-order drag SIH_KDV = 1 N/(m/s), as rotor drag at hover
+        hover = math.sqrt(params["mass"] * GRAVITY / (params["num_rotors"] * params["k_eta"]))
+        params["k_d"] = params["k_z"] = 1.0 / (params["num_rotors"] * hover)
     expected = VehicleModel.from_rotorpy(params, name, kp=tuple(control.kp_pos), kd=tuple(control.kd_pos),
-                                         radius_m=conf.radius_m, foot_m=conf.foot_m)
+                                         radius_m=conf.radius_m, foot_m=conf.foot_m,
+                                         integral_limit_m_s2=conf.integral_limit_m_s2, max_tilt_deg=conf.max_tilt_deg)
     got, want = conf.as_dict(), expected.as_dict()
     assert got.keys() == want.keys() and got.pop("name") == want.pop("name")
+    assert got.pop("max_tilt_deg") == want.pop("max_tilt_deg") == (45.0 if name == "px4_sihsim_quadx" else None)
     differ = [k for k in got if not np.allclose(np.asarray(got[k], float), np.asarray(want[k], float), rtol=1e-12, atol=0)]
     assert differ == []
     assert (control.kp_att, control.kd_att) == (conf.kp_att, conf.kd_att)
     params_back = conf.multirotor_params()
+    if name == "px4_sihsim_quadx":
+        np.testing.assert_allclose(conf.drag_rate, 1.0, rtol=1e-12)  # SIH_KDV / SIH_MASS on every axis
     for key in ("mass", "k_eta", "k_d", "k_z", "k_h", "c_Dx", "tau_m", "rotor_speed_max", "Ixx", "Izz"):
         assert params_back[key] == pytest.approx(params[key], rel=1e-12)
     np.testing.assert_allclose(np.stack(list(params_back["rotor_pos"].values())),
@@ -61,6 +68,7 @@ def test_a_perturbed_vehicle_scales_mass_inertia_and_every_drag_and_refuses_the_
     heavy = px4.perturbed(mass=1.1, drag=0.7)
     assert heavy.mass_kg == pytest.approx(1.1) and heavy.inertia_kg_m2 == pytest.approx((0.0275, 0.0275, 0.033))
     assert heavy.parasitic_drag == pytest.approx((0.007,) * 3) and heavy.thrust_coefficient == px4.thrust_coefficient
+    assert heavy.rotor_drag == pytest.approx(0.7 * px4.rotor_drag)
     cf = VehicleModel().perturbed(drag=1.3)
     assert (cf.rotor_drag, cf.inflow_drag) == pytest.approx((1.3 * 5.09e-06, 1.3 * 1.19e-05))
     assert VehicleModel().perturbed() is not None and VehicleModel().perturbed() == VehicleModel()

@@ -6,6 +6,7 @@ import dataclasses
 import pickle
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -245,3 +246,37 @@ def test_bad_grids_and_seeds_are_refused(scenario1_flow, short_plan):
         SimBackend(f, occ, dx, (0.0, np.nan, 0.0))
     with pytest.raises(FlightError, match="seed must be an integer >= 0"):
         SimBackend(f, occ, dx, o).fly(short_plan, seed=-1)
+
+
+@pytest.mark.parametrize("engine", ["compiled", "rotorpy"])
+def test_a_tilt_limited_vehicle_keeps_its_height_when_the_wind_outgrows_its_tilt(engine):
+    # The 1 kg PX4 SIH quad-X (SIH_KDV = 1 N/(m/s)) in a uniform 12 m/s wind: holding still would take about 50
+    # degrees of tilt, its controller allows 45 (PX4's MPC_TILTMAX_AIR): it leans 45 degrees, keeps its height and
+    # drifts downwind, where rotorpy's plain SE3Control leans further (and, in gusts, past the point where its
+    # thrust holds its height).
+    import yaml
+    from scipy.spatial.transform import Rotation
+
+    from windplan.challenge.vehicle import VehicleModel
+    from windplan.planning import plan_flight
+
+    px4 = VehicleModel.from_dict(yaml.safe_load((Path(__file__).resolve().parents[2] / "conf" / "vehicle"
+                                                 / "px4_sihsim_quadx.yaml").read_text()))
+    shape, dx = (16, 8, 8), 4.0
+    fields = np.zeros((4, *shape))
+    fields[0] = 12.0
+    occ = np.zeros(shape, bool)
+    plan = plan_flight(np.ones(shape), occ, (10.0, 16.0, 16.0), (22.0, 16.0, 16.0), dx=dx, v_max=2.0, a_max=1.0,
+                       poly4d_error_m=None)
+    limited = SimBackend(fields, occ, dx, vehicle=px4, turbulence=False, engine=engine, settle_s=0.5)
+    log = limited.fly(plan, seed=0)
+    tilt = np.degrees(np.arccos(np.clip(Rotation.from_quat(log.attitude).as_matrix()[:, 2, 2], -1, 1)))
+    assert 44.0 < tilt.max() < 46.0
+    assert np.abs(log.position[:, 2] - 16.0).max() < 1.0  # its height kept within a metre
+    assert (log.position[-1, 0] - log.target[-1, 0]) > 1.0  # pushed downwind: the wind outgrows it
+    from dataclasses import replace
+
+    free = SimBackend(fields, occ, dx, vehicle=replace(px4, max_tilt_deg=None), turbulence=False, engine=engine,
+                      settle_s=0.5).fly(plan, seed=0)
+    free_tilt = np.degrees(np.arccos(np.clip(Rotation.from_quat(free.attitude).as_matrix()[:, 2, 2], -1, 1)))
+    assert free_tilt.max() > 48.0  # without the limit it leans as far as holding the position takes

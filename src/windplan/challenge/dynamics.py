@@ -13,9 +13,11 @@ model) under rotorpy's ``SE3Control`` with the simulator's position integral
   factor and step-size rules, its Butcher tableau read from scipy itself; then the
   quaternion renormalisation and rotor-speed clip of ``Multirotor.step``;
 * :func:`se3_motor_speeds`: ``SE3Control.update``'s motor speeds;
-* :func:`control_step`: one step of the loop (the clamped position integral, the controller,
-  the dynamics), which the simulator's compiled flight (:func:`windplan.flight.dynamics.fly_nominal`)
-  and the planner's rollout (:func:`rollout`) both take.
+* :func:`control_step`: one step of the loop (the clamped position integral, the tilt limit, the
+  controller, the dynamics), which the simulator's compiled flight (:func:`fly_nominal`: the wind
+  with its OU gusts, the step, the fail-safe checks, for a flight without fail-safe) and the
+  planner's rollout (:meth:`Airframe.rollout`: the mean wind only) both take. They live in one
+  module because numba's cache of a compiled function is invalidated by its own file only.
 
 :class:`Airframe` packs a :class:`~windplan.challenge.vehicle.VehicleModel` into the arrays the
 kernels read (:meth:`Airframe.nominal` the vehicle's own, the controller's allocation computed
@@ -34,6 +36,7 @@ from typing import Any
 import numpy as np
 from numba import njit
 
+from windplan.challenge.turbulence import eddy_time_scale, gust_length
 from windplan.challenge.vehicle import VehicleModel
 from windplan.conventions import GRAVITY
 from windplan.geometry.interpolate import _trilinear
@@ -221,20 +224,40 @@ def se3_motor_speeds(x: np.ndarray, v: np.ndarray, q: np.ndarray, w: np.ndarray,
 
 
 @njit(cache=True)
+def tilt_excess(x: np.ndarray, v: np.ndarray, target: np.ndarray, gains: np.ndarray, g: float) -> np.ndarray:
+    """``(3,)`` [m/s^2]: what to add to the set-point acceleration ``target[2]`` so that ``SE3Control``'s commanded
+    thrust (``-kp e - kd e' + a + g``) leans at most ``atan(gains[8])`` from the vertical, its vertical part kept
+    (as PX4's position controller limits the tilt, ``MPC_TILTMAX_AIR``): the horizontal part is scaled down. Without
+    it a vehicle asked for more side force than its thrust gives leans past the point where it holds its height."""
+    acc = -gains[0:3] * (x - target[0]) - gains[3:6] * (v - target[1]) + target[2]
+    up = max(acc[2] + g, 0.1 * g)
+    side = np.sqrt(acc[0] ** 2 + acc[1] ** 2)
+    out = np.zeros(3)
+    limit = gains[8] * up
+    if side > limit:
+        out[0] = acc[0] * (limit / side - 1.0)
+        out[1] = acc[1] * (limit / side - 1.0)
+    out[2] = up - (acc[2] + g)
+    return out
+
+
+@njit(cache=True)
 def control_step(y: np.ndarray, integral: np.ndarray, ref: np.ndarray, dt: float, ki: np.ndarray, bound: np.ndarray,
                  gains: np.ndarray, mass: float, g: float, k_eta: float, c_inertia: np.ndarray, tm_to_f: np.ndarray,
                  p: np.ndarray, geometry: np.ndarray, directions: np.ndarray, inertia: np.ndarray,
                  inv_inertia: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarray, e: np.ndarray) -> np.ndarray:
     """One step of the loop from the 20-vector ``y`` (its wind slot already set) towards the set-point ``ref``
     ``(3, 3)`` (position, velocity, acceleration): the clamped position integral ``integral`` ``(3,)`` is updated in
-    place, the controller's motor speeds (its ``gains``, ``mass``, ``k_eta``, ``c_inertia`` and allocation
-    ``tm_to_f``) clipped, and the body's dynamics (``p``, rotors, ``inertia``) integrated over ``dt``; returns the
-    new ``y``."""
+    place, the commanded tilt limited (:func:`tilt_excess`, when ``gains`` has a ninth entry > 0), the controller's
+    motor speeds (its ``gains``, ``mass``, ``k_eta``, ``c_inertia`` and allocation ``tm_to_f``) clipped, and the
+    body's dynamics (``p``, rotors, ``inertia``) integrated over ``dt``; returns the new ``y``."""
     x = y[0:3]
     for ax in range(3):
         integral[ax] = min(max(integral[ax] + (x[ax] - ref[0, ax]) * dt, -bound[ax]), bound[ax])
     target = ref.copy()
     target[2] = ref[2] - ki * integral
+    if gains.size > 8 and gains[8] > 0:
+        target[2] = target[2] + tilt_excess(x, y[3:6], target, gains, g)
     cmd = se3_motor_speeds(x, y[3:6], y[6:10], y[10:13], target, 0.0, 0.0, gains, mass, g, k_eta, c_inertia, tm_to_f)
     cmd = np.minimum(np.maximum(cmd, p[12]), p[13])
     return rk45_step(y, cmd, dt, p, geometry, directions, inertia, inv_inertia, a, b, c, e)
@@ -265,6 +288,77 @@ def _rollout(s0: np.ndarray, integral0: np.ndarray, ref: np.ndarray, dt: float, 
             out[i + 1:] = np.nan
             return out, False
     return out, True
+
+
+#: :func:`fly_nominal` outcomes.
+NOMINAL_COMPLETED = 0
+NOMINAL_FAILSAFE = 1
+NOMINAL_DIVERGED = 2
+
+
+@njit(cache=True)
+def fly_nominal(s0: np.ndarray, integral0: np.ndarray, ref: np.ndarray, n_settle: int, dt: float,
+                ki: np.ndarray, bound: np.ndarray, gains: np.ndarray, mass: float, g: float, k_eta: float,
+                c_inertia: np.ndarray, tm_to_f: np.ndarray, p: np.ndarray, geometry: np.ndarray,
+                directions: np.ndarray, inertia: np.ndarray, inv_inertia: np.ndarray, a: np.ndarray, b: np.ndarray,
+                c: np.ndarray, e: np.ndarray, grid: np.ndarray, origin: np.ndarray, gdx: float, turbulence: bool,
+                fixed_length: float, cap: float, normals: np.ndarray, fence_lo: np.ndarray, fence_hi: np.ndarray,
+                lost_step: int) -> tuple[np.ndarray, int, int]:
+    """The simulator's loop (:meth:`windplan.flight.sim.SimBackend.fly`) without fail-safes, compiled.
+
+    ``ref`` is ``(n, 3, 3)``: position, velocity and acceleration set-points of every step
+    (settle included; ``n - 1 - n_settle`` trajectory steps); ``normals`` ``(n, 3)`` the wind's
+    standard normal draws in the order :class:`~windplan.flight.wind.CfdWind` makes them; the
+    wind ``grid`` is ``(nx, ny, nz, 6)`` u, v, w, k, building distance, inflow length (0: none);
+    ``fixed_length <= 0`` uses :func:`~windplan.challenge.turbulence.gust_length` (``cap`` caps the
+    mixing length where no inflow length is known); ``lost_step`` is the step whose time reaches an
+    injected loss of tracking (-1: none).
+
+    Returns ``(records, steps, outcome)``: ``records`` ``(steps, 13)`` x, v, q, w at each step's
+    start, and :data:`NOMINAL_COMPLETED`, :data:`NOMINAL_FAILSAFE` (a fail-safe would trigger at
+    the last record) or :data:`NOMINAL_DIVERGED`.
+    """
+    n = ref.shape[0]
+    rec = np.empty((n, 13))
+    y = s0.copy()
+    integral = integral0.copy()
+    z = np.zeros(3)
+    t_prev = 0.0
+    point = np.empty((1, 3))
+    for i in range(n):
+        t = (i - n_settle) * dt
+        x = y[0:3]
+        point[0] = x
+        row = _trilinear(grid, point, origin, gdx)[0]
+        wind = row[0:3].copy()
+        if turbulence:
+            if i == 0:
+                z = normals[0].copy()
+            else:
+                step = t - t_prev
+                if step > 0:
+                    speed = np.sqrt(row[0] ** 2 + row[1] ** 2 + row[2] ** 2)
+                    length = fixed_length if fixed_length > 0 else gust_length(x[2] - origin[2], row[4], gdx, cap,
+                                                                               row[5])
+                    decay = np.exp(-step / eddy_time_scale(length, speed, row[3]))
+                    z = decay * z + np.sqrt(1.0 - decay * decay) * normals[i]
+            t_prev = t
+            wind = wind + np.sqrt(2.0 * row[3] / 3.0) * z
+        y[13:16] = wind
+        rec[i, 0:6] = y[0:6]
+        rec[i, 6:13] = y[6:13]
+        if i == n - 1:
+            return rec, n, NOMINAL_COMPLETED
+        if i == lost_step:
+            return rec[: i + 1], i + 1, NOMINAL_FAILSAFE
+        for ax in range(3):
+            if x[ax] < fence_lo[ax] or x[ax] > fence_hi[ax]:
+                return rec[: i + 1], i + 1, NOMINAL_FAILSAFE
+        y = control_step(y, integral, ref[i], dt, ki, bound, gains, mass, g, k_eta, c_inertia, tm_to_f, p, geometry,
+                         directions, inertia, inv_inertia, a, b, c, e)
+        if not (np.all(np.isfinite(y[0:3])) and np.sqrt(y[3] ** 2 + y[4] ** 2 + y[5] ** 2) < 100.0):
+            return rec[: i + 1], i + 1, NOMINAL_DIVERGED
+    return rec, n, NOMINAL_COMPLETED
 
 
 def pack_parameters(params: dict[str, Any]) -> np.ndarray:
@@ -344,9 +438,10 @@ class Airframe:
                 np.asarray(self.body.rotor_directions, float), inertia, np.linalg.inv(inertia))
 
     def controller_arrays(self) -> tuple[np.ndarray, float, float, float, np.ndarray, np.ndarray]:
-        """``gains`` (kp, kd, kp_att, kd_att), mass, g, k_eta, inertia and allocation of the controller."""
+        """``gains`` (kp, kd, kp_att, kd_att, the tilt limit's tangent or 0), mass, g, k_eta, inertia and allocation
+        of the controller."""
         c = self.controller
-        gains = np.concatenate([c.kp, c.kd, [c.kp_att, c.kd_att]]).astype(np.float64)
+        gains = np.concatenate([c.kp, c.kd, [c.kp_att, c.kd_att, c.tilt_tangent]]).astype(np.float64)
         return gains, c.mass_kg, GRAVITY, c.thrust_coefficient, _inertia(c.multirotor_params()), allocation(c)
 
     def rollout(self, reference: np.ndarray, wind: np.ndarray, dx: float, origin: np.ndarray, dt: float

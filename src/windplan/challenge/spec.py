@@ -19,7 +19,7 @@ plans on:
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -90,9 +90,11 @@ class ChallengeSpec:
     calibration: Calibration | None = None
     compensate_wind: bool = False  # vehicle plans command the wind-compensated curve (planning.compensation)
     compensation_model: str = "rollout"  # how: the nominal vehicle's rollout, or "linear" (planning.compensation)
+    note: str | None = None  # why ``challenge=auto`` fell back to the paper's challenge
 
     def __post_init__(self) -> None:
-        check_challenge_name(self.name)
+        if check_challenge_name(self.name) == "auto":
+            raise ValueError("challenge 'auto' is resolved by ChallengeSpec.from_config into 'paper' or 'vehicle'")
         if self.compensation_model not in COMPENSATION_MODELS:
             raise ValueError(f"unknown compensation model {self.compensation_model!r}; choose one of "
                              f"{list(COMPENSATION_MODELS)}")
@@ -100,8 +102,14 @@ class ChallengeSpec:
             raise ValueError("the vehicle-aware challenge needs the vehicle's calibration")
 
     @classmethod
-    def from_config(cls, challenge: Mapping[str, Any], vehicle: Mapping[str, Any] | None = None) -> ChallengeSpec:
-        """From a ``conf/challenge`` entry (and for ``vehicle`` a ``conf/vehicle`` one) as plain dicts.
+    def from_config(cls, challenge: Mapping[str, Any], vehicle: Mapping[str, Any] | None = None,
+                    dx: float | None = None) -> ChallengeSpec:
+        """From a ``conf/challenge`` entry (and for ``vehicle`` or ``auto`` a ``conf/vehicle`` one) as plain dicts,
+        for a scenario of grid spacing ``dx`` [m] (None: not checked).
+
+        ``vehicle`` needs the vehicle's calibration at the scenario's scale
+        (:meth:`~windplan.challenge.vehicle.Calibration.check_scale`); ``auto`` is ``vehicle`` where
+        that calibration exists and holds, else the paper's challenge with :attr:`note` saying why.
 
         Raises
         ------
@@ -109,7 +117,14 @@ class ChallengeSpec:
             A bad name, weight, switch, vehicle or calibration (one line naming it).
         """
         spec = dict(challenge)
-        name = check_challenge_name(spec.pop("name", "paper"))
+        name = check_challenge_name(spec.get("name", "paper"))
+        if name == "auto":
+            try:
+                return cls.from_config(spec | {"name": "vehicle"}, vehicle, dx)
+            except ValueError as exc:
+                paper = spec.get("paper", {})
+                return replace(cls.from_config({"name": "paper", **paper}), note=str(exc))
+        spec.pop("name", None)
         spec.pop("no_fly_quantile", None)
         compensate = spec.pop("compensate_wind", False)
         if type(compensate) is not bool:  # a YAML true/false, not 1 or "yes"
@@ -125,6 +140,8 @@ class ChallengeSpec:
         try:
             vehicle_model = VehicleModel.from_dict(dict(vehicle or {}))
             calibration = load_calibration(spec["calibration"], vehicle_model)
+            if dx is not None:
+                calibration.check_scale(dx)
             coefficients = calibration.coefficients.with_(**spec.get("coefficients", {}))
         except TypeError as exc:
             raise ValueError(str(exc)) from None

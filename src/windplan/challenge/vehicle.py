@@ -81,9 +81,12 @@ from windplan.files import atomic_path, read_json
 from windplan.geometry.sdf import signed_distance
 
 CALIBRATION_FORMAT = "windplan.vehicle-calibration"
+#: A calibration holds on grids whose spacing is within this factor of the ones it was fitted on (the same scale).
+SCALE_FACTOR = 2.0
 CALIBRATION_VERSION = 1
-#: The challenges ``plan.py`` knows (``challenge=<name>``).
-CHALLENGES = ("paper", "vehicle")
+#: The challenges ``plan.py`` knows (``challenge=<name>``): ``auto`` is the vehicle-aware one where the scenario's
+#: vehicle has a calibration at its scale, else the paper's (:meth:`windplan.challenge.spec.ChallengeSpec.from_config`).
+CHALLENGES = ("paper", "vehicle", "auto")
 
 
 def check_challenge_name(name: Any) -> str:
@@ -145,6 +148,9 @@ class VehicleModel:
         Anti-windup clamp [m/s^2] (x, y, z) of the position integral's acceleration (> 0).
     kp_att, kd_att
         Attitude gains of rotorpy's ``SE3Control`` [1/s^2], [1/s] (> 0).
+    max_tilt_deg
+        Largest tilt [deg] the position controller commands (in (0, 90)), its vertical thrust kept, as
+        PX4's ``MPC_TILTMAX_AIR``; None: no limit (rotorpy's ``SE3Control``).
     radius_m
         Radius of the prop guards [m] (> 0): a touch is the rim reaching a building.
     foot_m
@@ -180,6 +186,7 @@ class VehicleModel:
     integral_limit_m_s2: tuple[float, float, float] = (6.0, 6.0, 4.0)
     kp_att: float = 3264.54
     kd_att: float = 361.58
+    max_tilt_deg: float | None = None
     radius_m: float = 0.08
     foot_m: float = 0.03
     inertia_kg_m2: tuple[float, float, float] = (3.3e-5, 3.6e-5, 5.9e-5)
@@ -204,6 +211,9 @@ class VehicleModel:
         for name in ("kp", "kd", "ki"):
             object.__setattr__(self, name, check_vector(getattr(self, name), f"{owner} {name} (the position loop's "
                                                         f"bandwidth, x, y, z)", minimum=0, strict=True, broadcast=True))
+        if self.max_tilt_deg is not None:
+            object.__setattr__(self, "max_tilt_deg", check_number(self.max_tilt_deg, f"{owner} max_tilt_deg", minimum=0,
+                                                                  maximum=90, strict=True, strict_maximum=True))
         object.__setattr__(self, "parasitic_drag", _triple(owner, "parasitic_drag", self.parasitic_drag, strict=False))
         object.__setattr__(self, "integral_limit_m_s2", _triple(owner, "integral_limit_m_s2",
                                                                 self.integral_limit_m_s2, strict=True))
@@ -307,6 +317,11 @@ class VehicleModel:
                 "kd_att": self.kd_att}
 
     # --- derived physics ----------------------------------------------------------------------
+    @property
+    def tilt_tangent(self) -> float:
+        """``tan(max_tilt_deg)``, 0 without a limit (the controller's encoding, :func:`windplan.challenge.dynamics.tilt_excess`)."""
+        return 0.0 if self.max_tilt_deg is None else math.tan(math.radians(self.max_tilt_deg))
+
     @property
     def hover_rotor_speed(self) -> float:
         """``omega_h = sqrt(m g / (n k_eta))`` [rad/s]."""
@@ -444,8 +459,9 @@ class Calibration:
         return [float(v) for v in self.provenance.get("dx_m", [])]
 
     def holds_at(self, dx: float) -> bool:
-        """Whether it was fitted at the scale of a grid of spacing ``dx`` [m]."""
-        return any(math.isclose(float(dx), v, rel_tol=1e-6) for v in self.scales_m)
+        """Whether it was fitted at the scale of a grid of spacing ``dx`` [m]: within :data:`SCALE_FACTOR` of a
+        fitted spacing (a tunnel calibration at 0.125 m holds on 0.0625-0.25 m grids, not on a city's 4 m)."""
+        return any(v / SCALE_FACTOR <= float(dx) <= v * SCALE_FACTOR for v in self.scales_m)
 
     def check_scale(self, dx: float) -> None:
         """A one-line ValueError naming the calibrate command unless it was fitted at ``dx`` [m]."""

@@ -3,10 +3,11 @@
 The equations and the loop step are :mod:`windplan.challenge.dynamics` (compiled with numba,
 shared with the planner's rollout); this module adds
 
-* :func:`fly_nominal`: the simulator's whole step loop (wind with its OU gusts, the position
-  integral, controller, dynamics) for a flight without fail-safe, in one compiled call. It
-  stops at the first fail-safe (geofence, lost tracking) or divergence and says so; the
-  simulator then flies that flight step by step in Python, where the fail-safes live;
+* :func:`~windplan.challenge.dynamics.fly_nominal` (re-exported): the simulator's whole step
+  loop (wind with its OU gusts, the position integral, controller, dynamics) for a flight
+  without fail-safe, in one compiled call. It stops at the first fail-safe (geofence, lost
+  tracking) or divergence and says so; the simulator then flies that flight step by step in
+  Python, where the fail-safes live;
 * :class:`CompiledMultirotor` and :class:`CompiledSE3Control`, which take rotorpy's own parameter
   dictionary and controller and offer the methods the simulator calls (``step``,
   ``compute_body_wrench``, ``update``).
@@ -25,94 +26,23 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-from numba import njit
 
 from windplan.challenge.dynamics import (
+    NOMINAL_COMPLETED,
+    NOMINAL_DIVERGED,
+    NOMINAL_FAILSAFE,
     _inertia,
     _tableau,
     body_wrench,
-    control_step,
+    fly_nominal,
     pack_parameters,
     rk45_step,
     rotation_matrix,
     se3_motor_speeds,
 )
-from windplan.challenge.turbulence import eddy_time_scale, gust_length
-from windplan.geometry.interpolate import _trilinear
 
 __all__ = ["NOMINAL_COMPLETED", "NOMINAL_DIVERGED", "NOMINAL_FAILSAFE", "CompiledMultirotor", "CompiledSE3Control",
            "fly_nominal", "rotation_matrix"]
-
-
-#: :func:`fly_nominal` outcomes.
-NOMINAL_COMPLETED = 0
-NOMINAL_FAILSAFE = 1
-NOMINAL_DIVERGED = 2
-
-
-@njit(cache=True)
-def fly_nominal(s0: np.ndarray, integral0: np.ndarray, ref: np.ndarray, n_settle: int, dt: float,
-                ki: np.ndarray, bound: np.ndarray, gains: np.ndarray, mass: float, g: float, k_eta: float,
-                c_inertia: np.ndarray, tm_to_f: np.ndarray, p: np.ndarray, geometry: np.ndarray,
-                directions: np.ndarray, inertia: np.ndarray, inv_inertia: np.ndarray, a: np.ndarray, b: np.ndarray,
-                c: np.ndarray, e: np.ndarray, grid: np.ndarray, origin: np.ndarray, gdx: float, turbulence: bool,
-                fixed_length: float, cap: float, normals: np.ndarray, fence_lo: np.ndarray, fence_hi: np.ndarray,
-                lost_step: int) -> tuple[np.ndarray, int, int]:
-    """The simulator's loop (:meth:`windplan.flight.sim.SimBackend.fly`) without fail-safes, compiled.
-
-    ``ref`` is ``(n, 3, 3)``: position, velocity and acceleration set-points of every step
-    (settle included; ``n - 1 - n_settle`` trajectory steps); ``normals`` ``(n, 3)`` the wind's
-    standard normal draws in the order :class:`~windplan.flight.wind.CfdWind` makes them; the
-    wind ``grid`` is ``(nx, ny, nz, 6)`` u, v, w, k, building distance, inflow length (0: none);
-    ``fixed_length <= 0`` uses :func:`~windplan.challenge.turbulence.gust_length` (``cap`` caps the
-    mixing length where no inflow length is known); ``lost_step`` is the step whose time reaches an
-    injected loss of tracking (-1: none).
-
-    Returns ``(records, steps, outcome)``: ``records`` ``(steps, 13)`` x, v, q, w at each step's
-    start, and :data:`NOMINAL_COMPLETED`, :data:`NOMINAL_FAILSAFE` (a fail-safe would trigger at
-    the last record) or :data:`NOMINAL_DIVERGED`.
-    """
-    n = ref.shape[0]
-    rec = np.empty((n, 13))
-    y = s0.copy()
-    integral = integral0.copy()
-    z = np.zeros(3)
-    t_prev = 0.0
-    point = np.empty((1, 3))
-    for i in range(n):
-        t = (i - n_settle) * dt
-        x = y[0:3]
-        point[0] = x
-        row = _trilinear(grid, point, origin, gdx)[0]
-        wind = row[0:3].copy()
-        if turbulence:
-            if i == 0:
-                z = normals[0].copy()
-            else:
-                step = t - t_prev
-                if step > 0:
-                    speed = np.sqrt(row[0] ** 2 + row[1] ** 2 + row[2] ** 2)
-                    length = fixed_length if fixed_length > 0 else gust_length(x[2] - origin[2], row[4], gdx, cap,
-                                                                               row[5])
-                    decay = np.exp(-step / eddy_time_scale(length, speed, row[3]))
-                    z = decay * z + np.sqrt(1.0 - decay * decay) * normals[i]
-            t_prev = t
-            wind = wind + np.sqrt(2.0 * row[3] / 3.0) * z
-        y[13:16] = wind
-        rec[i, 0:6] = y[0:6]
-        rec[i, 6:13] = y[6:13]
-        if i == n - 1:
-            return rec, n, NOMINAL_COMPLETED
-        if i == lost_step:
-            return rec[: i + 1], i + 1, NOMINAL_FAILSAFE
-        for ax in range(3):
-            if x[ax] < fence_lo[ax] or x[ax] > fence_hi[ax]:
-                return rec[: i + 1], i + 1, NOMINAL_FAILSAFE
-        y = control_step(y, integral, ref[i], dt, ki, bound, gains, mass, g, k_eta, c_inertia, tm_to_f, p, geometry,
-                         directions, inertia, inv_inertia, a, b, c, e)
-        if not (np.all(np.isfinite(y[0:3])) and np.sqrt(y[3] ** 2 + y[4] ** 2 + y[5] ** 2) < 100.0):
-            return rec[: i + 1], i + 1, NOMINAL_DIVERGED
-    return rec, n, NOMINAL_COMPLETED
 
 
 class CompiledMultirotor:

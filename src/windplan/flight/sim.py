@@ -58,9 +58,10 @@ from typing import Any
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from windplan.challenge.dynamics import hover, rotation_matrix
+from windplan.challenge.dynamics import hover, rotation_matrix, tilt_excess
 from windplan.challenge.vehicle import VehicleModel
 from windplan.checks import check_number, check_vector
+from windplan.conventions import GRAVITY
 from windplan.flight.backend import log_clock, resample, resample_attitude
 from windplan.flight.errors import FlightError
 from windplan.flight.geofence import DEFAULT_MARGIN_M, Geofence
@@ -140,12 +141,16 @@ class IntegralSE3Control:
         ``(3,)`` integral gain [1/s^3]; 0 switches an axis' integral off.
     limit
         ``(3,)`` largest integral acceleration [m/s^2].
+    tilt_tangent
+        ``tan`` of the largest commanded tilt (0: no limit): the vehicle's
+        :attr:`~windplan.challenge.vehicle.VehicleModel.tilt_tangent`.
     """
 
-    def __init__(self, controller: Any, ki: np.ndarray, limit: np.ndarray) -> None:
+    def __init__(self, controller: Any, ki: np.ndarray, limit: np.ndarray, tilt_tangent: float = 0.0) -> None:
         self.controller = controller
         self.ki = np.asarray(ki, float)
         self.limit = np.asarray(limit, float)
+        self.tilt_tangent = float(tilt_tangent)
         self._bound = np.divide(self.limit, self.ki, out=np.zeros(3), where=self.ki > 0)
         self.reset()
 
@@ -157,10 +162,18 @@ class IntegralSE3Control:
                                     -self._bound, self._bound)
 
     def update(self, t: float, state: dict[str, np.ndarray], flat: dict[str, Any], dt: float) -> dict[str, Any]:
-        """Motor commands for ``state`` and the set-point ``flat``, integrating the error over ``dt`` [s]."""
+        """Motor commands for ``state`` and the set-point ``flat``, integrating the error over ``dt`` [s] and limiting
+        the commanded tilt (:func:`windplan.challenge.dynamics.tilt_excess`) when the vehicle has a limit."""
         self.integral = np.clip(self.integral + (state["x"] - flat["x"]) * dt, -self._bound, self._bound)
         if self.ki.any():
             flat = dict(flat, x_ddot=flat["x_ddot"] - self.ki * self.integral)
+        if self.tilt_tangent > 0:
+            c = self.controller
+            gains = np.concatenate([np.asarray(c.kp_pos, float), np.asarray(c.kd_pos, float),
+                                    [0.0, 0.0, self.tilt_tangent]])
+            target = np.stack([np.asarray(flat[k], float) for k in ("x", "x_dot", "x_ddot")])
+            extra = tilt_excess(np.asarray(state["x"], float), np.asarray(state["v"], float), target, gains, GRAVITY)
+            flat = dict(flat, x_ddot=flat["x_ddot"] + extra)
         return self.controller.update(t, state, flat)
 
     def gains(self) -> dict[str, Any]:
@@ -353,14 +366,14 @@ class SimBackend:
             from windplan.flight.dynamics import CompiledMultirotor, CompiledSE3Control
 
             return CompiledMultirotor(params), state, IntegralSE3Control(CompiledSE3Control(se3), self.position_ki,
-                                                                         self.integral_limit)
+                                                                         self.integral_limit, self.vehicle.tilt_tangent)
         # RK45 as rotorpy's default, started at the full step: rotorpy would pick the first step
         # by scipy's heuristic each step (two extra evaluations of the dynamics), which the error
         # control then takes back to the step anyway (bit-identical flights, less CPU)
         vehicle = self._rp["Multirotor"](params, initial_state=copy.deepcopy(state),
                                          control_abstraction="cmd_motor_speeds", aero=True,
                                          integrator_kwargs={"method": "RK45", "first_step": 1.0 / self.sim_rate_hz})
-        return vehicle, state, IntegralSE3Control(se3, self.position_ki, self.integral_limit)
+        return vehicle, state, IntegralSE3Control(se3, self.position_ki, self.integral_limit, self.vehicle.tilt_tangent)
 
     @staticmethod
     def _hover(vehicle: Any, state: dict[str, np.ndarray], wind: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -398,7 +411,7 @@ class SimBackend:
         se3 = control.controller
         records, steps, outcome = fly_nominal(
             s0.astype(np.float64), control.integral.astype(np.float64), np.ascontiguousarray(ref), int(n_settle),
-            float(dt), control.ki, control._bound, se3._gains, se3._mass, se3._g, se3._k_eta, se3._inertia,
+            float(dt), control.ki, control._bound, np.append(se3._gains, control.tilt_tangent), se3._mass, se3._g, se3._k_eta, se3._inertia,
             se3._tm_to_f, vehicle._p, vehicle._geometry, vehicle._directions, vehicle._inertia, vehicle._inv_inertia,
             *vehicle._tableau, wind._grid, wind.origin, wind.dx, wind.turbulence,
             -1.0 if wind.length_scale_m is None else wind.length_scale_m, wind.max_length_scale_m, normals,

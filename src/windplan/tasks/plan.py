@@ -35,7 +35,7 @@ from windplan.geometry.frame import TileFrame, tile_frame
 from windplan.geometry.scenario import build_scene, corridor_of
 from windplan.planning import PlanningError, Provenance, check_endpoint, pack_poly4d
 from windplan.planning.sources import Judge, SourcePlan, plan_source
-from windplan.tasks import city
+from windplan.tasks import city, conf_dir
 from windplan.tasks.cli import config_number
 from windplan.tasks.scenario import scenario_option
 from windplan.tasks.winds import PlanTaskError, cfd_flow, surrogate_flow
@@ -62,14 +62,29 @@ class PlanResult:
         return [p.row for p in self.plans]
 
 
-def challenge_spec(cfg: DictConfig) -> ChallengeSpec:
-    """The ``challenge`` config group (with ``vehicle``) as a :class:`ChallengeSpec`; PlanTaskError names a bad entry."""
+def challenge_spec(cfg: DictConfig, dx: float | None = None) -> ChallengeSpec:
+    """The ``challenge`` config group (with ``vehicle``; for ``auto`` the scenario's own vehicle) as a
+    :class:`ChallengeSpec` for a scenario of grid spacing ``dx`` [m]; PlanTaskError names a bad entry."""
     challenge = OmegaConf.to_container(cfg.challenge, resolve=True)
-    vehicle = OmegaConf.to_container(cfg.vehicle, resolve=True) if challenge.get("name") == "vehicle" else None
+    name = challenge.get("name")
+    vehicle = None
+    if name == "vehicle":
+        vehicle = OmegaConf.to_container(cfg.vehicle, resolve=True)
+    elif name == "auto":
+        own = cfg.scenario.get("vehicle")
+        path = conf_dir() / "vehicle" / f"{own}.yaml"
+        if own is None or not path.exists():
+            challenge = challenge | {"calibration": "(none)"}  # falls back, the note names the missing vehicle
+            vehicle = {"name": str(own)}
+        else:
+            vehicle = OmegaConf.to_container(OmegaConf.load(path), resolve=True)
     try:
-        return ChallengeSpec.from_config(challenge, vehicle)
+        spec = ChallengeSpec.from_config(challenge, vehicle, dx)
     except ValueError as exc:
         raise PlanTaskError(str(exc)) from None
+    if spec.note:
+        log.info("plans on the paper's challenge: %s", spec.note)
+    return spec
 
 
 def selected_sources(cfg: DictConfig) -> list[str]:
@@ -138,7 +153,7 @@ def compute(cfg: DictConfig) -> PlanResult:
     scene = build_scene(spec)
     frame = tile_frame(scene)
     corridor, start, goal = _mission(cfg, spec, scene, frame)
-    chosen = challenge_spec(cfg)
+    chosen = challenge_spec(cfg, scene.dx)
     planner = OmegaConf.to_container(cfg.planner, resolve=True)
     flows, cfd = _winds(cfg, selected_sources(cfg), scene, speed, wind_from)
     # The gusts' length scale comes from the scenario's inlet turbulence (the CFD is made with it).
@@ -156,7 +171,7 @@ def compute(cfg: DictConfig) -> PlanResult:
         scenario=scene.name, scenario_option=scenario_option(cfg), speed=speed, wind_from_deg=wind_from,
         informed_weights=chosen.informed, cfd_flow=str(Path(cfg.cfd_flow).resolve()),
         vehicle=None if chosen.calibration is None else chosen.calibration.vehicle,
-        calibration=None if chosen.calibration is None else str(Path(cfg.challenge.calibration).resolve()),
+        calibration=None if chosen.calibration is None else str(Path(str(cfg.challenge.calibration)).resolve()),
         crs=None if frame is None else frame.crs, tile_centre_xy=None if frame is None else frame.centre_xy,
         tile_centre_lonlat=None if frame is None else frame.centre_lonlat)
     plans = []

@@ -169,7 +169,7 @@ def make_flows(names: Sequence[str], flows: Path, data_dir: Path) -> None:
             print(f"{name}: {target if target.exists() else 'a scenario'} exists")
             continue
         scale = "city" if parse_tile_id(name) is not None else "tunnel"
-        run_dir = flows / f".run-{name}"
+        run_dir = flows / (".run-" + name.replace("@", "_").replace(",", "_"))
         cfg = compose("simulate", [*_overrides(name, rest["tiles"]), *rest["flows"][scale],
                                    "cfd.engine.options.threads=1", f"paths.output_dir={run_dir}", "progress=false"])
         t0 = time.perf_counter()
