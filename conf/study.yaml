@@ -45,6 +45,8 @@ sets:
              "kotka@496956,6711339@270", "kotka@496956,6711339@225"]
     missions: 20
     seed: 3000
+    # and the QGC / WPL export of the vehicle-aware path (straight segments, no compensation)
+    plans: [naive, naive_compensated, vehicle_cfd_path, vehicle_cfd, vehicle_surrogate, vehicle_cfd_mission]
 # The robustness study: the same plans flown with the simulated body's mass and drag off the planner's model
 # (bench/flight_study.py study --perturb); the planner keeps its nominal vehicle.
 perturbations: ["mass=0.9", "mass=1.1", "drag=0.7", "drag=1.3"]

@@ -22,14 +22,19 @@ The missions fly the straight segments between the plan's waypoints, not the smo
 trajectory: those segments are the shortcut polyline the planner checked against the
 buildings with its clearance (:func:`~windplan.planning.shortcut.shortcut`), and the spline
 passes through their ends. A ground station's own turn smoothing (acceptance radius) is
-left at its default.
+left at its default. :class:`MissionCurve` is that mission as a timed curve (each segment from
+rest to rest at the plan's speed and acceleration limits, without wind compensation), so the
+simulator can fly what the exported file asks for (:func:`mission_plan`).
 """
 
 from __future__ import annotations
 
+import itertools
 import json
+import math
 import os
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -39,6 +44,7 @@ from pyproj import Transformer
 from windplan.files import atomic_path
 from windplan.planning.errors import PlanningError
 from windplan.planning.plan import Plan
+from windplan.planning.trajectory import TimedCurve
 
 # MAVLink enums (common.xml) used here.
 MAV_CMD_NAV_WAYPOINT = 16
@@ -55,6 +61,68 @@ FIRMWARE = {"px4": 12, "ardupilot": 3}
 QGC_ALTITUDE_RELATIVE = 1
 
 WPL_HEADER = "QGC WPL 110"
+
+
+@dataclass(frozen=True)
+class MissionCurve(TimedCurve):
+    """A waypoint mission as a ground station flies it: straight segments between ``waypoints`` ``(m, 3)`` [m], each
+    from rest to rest with a trapezoidal speed profile (``v_max`` [m/s], ``a_max`` [m/s^2]): position, velocity and
+    acceleration are continuous within a segment, jerk and snap zero."""
+
+    waypoints: np.ndarray
+    v_max: float
+    a_max: float
+    max_order = 4
+
+    def _segments(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        step = np.diff(self.waypoints, axis=0)
+        length = np.linalg.norm(step, axis=1)
+        peak = np.minimum(self.v_max, np.sqrt(self.a_max * length))
+        duration = np.where(length > 0, 2 * peak / self.a_max + (length - peak**2 / self.a_max) / np.maximum(peak, 1e-12),
+                            0.0)
+        return step, length, peak, np.concatenate([[0.0], np.cumsum(duration)])
+
+    @property
+    def duration(self) -> float:
+        """Flight time [s]: every segment flown from rest to rest."""
+        return float(self._segments()[3][-1])
+
+    def _raw(self, t: np.ndarray, order: int) -> np.ndarray:
+        step, length, peak, start = self._segments()
+        tt = np.asarray(t, float)
+        i = np.clip(np.searchsorted(start, tt, side="right") - 1, 0, len(length) - 1)
+        tau = tt - start[i]
+        a, vp, total = self.a_max, peak[i], start[i + 1] - start[i]
+        ramp = vp / a
+        up, down = tau < ramp, tau > total - ramp
+        s = np.where(up, 0.5 * a * tau**2, np.where(down, length[i] - 0.5 * a * (total - tau) ** 2,
+                                                    0.5 * a * ramp**2 + vp * (tau - ramp)))
+        v = np.where(up, a * tau, np.where(down, a * (total - tau), vp))
+        acc = np.where(up, a, np.where(down, -a, 0.0))
+        unit = np.divide(step[i], length[i][..., None], out=np.zeros_like(step[i]), where=length[i][..., None] > 0)
+        if order == 0:
+            return self.waypoints[i] + s[..., None] * unit
+        value = {1: v, 2: acc}.get(order, np.zeros_like(tau))
+        return value[..., None] * unit
+
+
+def mission_plan(plan: Plan) -> Plan:
+    """The plan as its exported mission flies it (:class:`MissionCurve` through its waypoints at its speed and
+    acceleration limits, no compensation, no Poly4D pieces), judged against that mission."""
+    curve = MissionCurve(np.asarray(plan.waypoints, float), float(plan.limits["v_max"]), float(plan.limits["a_max"]))
+    return replace(plan, trajectory=curve, command=None, poly4d=[])  # type: ignore[arg-type]
+
+
+def gap_to_trajectory(plan: Plan, step_m: float | None = None) -> float:
+    """Mean distance [m] of the mission's straight segments from the plan's smooth trajectory (samples ``step_m``
+    apart along both, default ``dx / 4``): how far the exported mission's path lies from the planned one."""
+    h = plan.dx / 4 if step_m is None else float(step_m)
+    wp = np.asarray(plan.waypoints, float)
+    pts = np.concatenate([a + np.linspace(0.0, 1.0, max(2, math.ceil(np.linalg.norm(b - a) / h)))[:, None] * (b - a)
+                          for a, b in itertools.pairwise(wp)])
+    _, traj = plan.trajectory.sample(max(plan.trajectory.duration / 4000, h / max(plan.limits["v_max"], 1e-9)))
+    nearest = np.min(np.linalg.norm(pts[:, None, :] - traj[None, ::4, :], axis=2), axis=1)
+    return float(nearest.mean())
 
 
 def to_lonlat(points: np.ndarray, crs: str, origin_xy: Sequence[float] = (0.0, 0.0)) -> np.ndarray:

@@ -18,7 +18,7 @@ from windplan.study.calibration import MAX_TIME_RATIO, calibrate, choose, coeffi
 from windplan.study.errors import StudyError
 from windplan.study.journal import STUDY_FORMAT, read_records
 from windplan.study.missions import draw_missions, mission_jobs
-from windplan.study.plans import LABELS, PLANS, SceneCosts
+from windplan.study.plans import LABELS, MISSION_LABELS, PLANS, SceneCosts
 from windplan.study.report import markdown, plot_study
 from windplan.study.runner import run_study
 from windplan.study.scenes import SceneConfig, SceneSet, StudyRequest, StudyScene, check_protocol, flow_path, load_scene
@@ -27,6 +27,7 @@ from windplan.study.statistics import TIE_M, bootstrap_mean_ci, paired_rows, sce
 __all__ = [
     "LABELS",
     "MAX_TIME_RATIO",
+    "MISSION_LABELS",
     "PLANS",
     "STUDY_FORMAT",
     "TIE_M",

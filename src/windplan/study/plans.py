@@ -22,6 +22,7 @@ from windplan.challenge.spec import ChallengeSpec, SourceCost
 from windplan.flight.score import score_flight
 from windplan.flight.sim import SimBackend
 from windplan.planning import PlanningError, Provenance
+from windplan.planning.export import gap_to_trajectory, mission_plan
 from windplan.planning.sources import plan_source
 from windplan.study.errors import StudyError
 from windplan.study.journal import flight_record
@@ -34,8 +35,11 @@ from windplan.study.scenes import StudyScene
 PLANS = (("naive", "paper", None, None), ("naive_compensated", "paper", None, "rollout"),
          ("paper_cfd", "paper", "cfd", None), ("vehicle_cfd_path", "vehicle", "cfd", None),
          ("vehicle_cfd_linear", "vehicle", "cfd", "linear"), ("vehicle_cfd", "vehicle", "cfd", "rollout"),
-         ("vehicle_surrogate", "vehicle", "surrogate", "rollout"))
+         ("vehicle_surrogate", "vehicle", "surrogate", "rollout"), ("vehicle_cfd_mission", "vehicle", "cfd", None))
 LABELS = tuple(p[0] for p in PLANS)
+#: Plans flown as their exported ground-station mission (planning.export.mission_plan: straight segments between the
+#: waypoints, rest to rest, no compensation): ``vehicle_cfd_mission`` is the QGC / WPL export of ``vehicle_cfd_path``.
+MISSION_LABELS = ("vehicle_cfd_mission",)
 #: The plans that also fly with perturbed vehicles.
 VARIANT_LABELS = ("naive", "vehicle_cfd", "vehicle_surrogate")
 
@@ -110,8 +114,12 @@ def fly_mission(costs: SceneCosts, sim: SimBackend, paper_cfd: np.ndarray, start
             out[label] = {"error": str(exc)}
             continue
         length = float(np.linalg.norm(np.diff(plan.waypoints, axis=0), axis=1).sum())
+        extra = {}
+        if label in MISSION_LABELS:  # what the exported mission flies, and how far its segments lie from the path
+            extra = {"gap_m": gap_to_trajectory(plan), "planned_duration_s": plan.trajectory.duration}
+            plan = mission_plan(plan)
         out[label] = {"length_m": length, "flights": flown(sim, plan),
-                      "wind_compensation": plan.provenance.wind_compensation}
+                      "wind_compensation": plan.provenance.wind_compensation, **extra}
         if variants and label in VARIANT_LABELS:
             out[label]["variants"] = {name: flown(backend, plan) for name, backend in variants.items()}
     return out

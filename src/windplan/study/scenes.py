@@ -45,6 +45,7 @@ class SceneSet:
     vehicle: str | None = None
     grid: dict[str, list[float]] | None = None  # a calibration set's candidate coefficients
     base: dict[str, float] | None = None  # and the coefficients they start from
+    plans: tuple[str, ...] | None = None  # the plans a study of the set flies (None: every plan but the missions)
 
     def __post_init__(self) -> None:
         if self.role not in ROLES:

@@ -122,6 +122,9 @@ def summarise_study(records: list[dict[str, Any]], groups: dict[str, Sequence[st
             if len(rows) == 0:
                 continue
             res[label] = compare(rows) | {"refused": sum(1 for r in randoms if "error" in r["plans"].get(label, {}))}
+            gaps = [p["gap_m"] for r in randoms if "gap_m" in (p := r["plans"].get(label, {}))]
+            if gaps:  # an exported mission: how far its straight segments lie from the planned trajectory
+                res[label]["mean_gap_m"] = float(np.mean(gaps))
             perturbed = {v: compare(rows_v) for v in variants if len(rows_v := paired_rows(rs, label, variant=v))}
             if perturbed:
                 res[label]["variants"] = perturbed

@@ -42,6 +42,7 @@ from windplan.geometry.procedural import parse_geometry_id
 from windplan.geometry.scenario import build_scene
 from windplan.study import (
     LABELS,
+    MISSION_LABELS,
     SceneConfig,
     SceneSet,
     StudyError,
@@ -73,7 +74,8 @@ def protocol() -> tuple[dict[str, SceneSet], dict[str, Any]]:
     sets = {}
     for name, spec in cfg.pop("sets").items():
         sets[name] = SceneSet(name, spec["role"], tuple(spec["scenes"]), int(spec["missions"]), int(spec["seed"]),
-                              spec.get("vehicle"), spec.get("grid"), spec.get("base"))
+                              spec.get("vehicle"), spec.get("grid"), spec.get("base"),
+                              None if spec.get("plans") is None else tuple(spec["plans"]))
     return sets, cfg
 
 
@@ -214,7 +216,8 @@ def study(request: StudyRequest) -> dict[str, Any]:
     except ValueError as exc:
         raise StudyError(str(exc)) from None
     spec = ChallengeSpec("vehicle", paper_weights(), calibration)
-    labels = tuple(request.plans) if request.plans else LABELS
+    labels = tuple(request.plans or (chosen.plans if chosen and chosen.plans else ())) or tuple(
+        label for label in LABELS if label not in MISSION_LABELS)
     unknown = sorted(set(labels) - set(LABELS))
     if unknown:
         raise StudyError(f"unknown plans {unknown}; choose from {list(LABELS)}")
