@@ -30,7 +30,7 @@ sets:
   city_calibration: # training tiles of the city surrogate (not inside the default 500 m plan tiles)
     role: calibration
     vehicle: px4_sihsim_quadx
-    scenes: ["helsinki_centre@386124,6672241@270", "kotka@498036,6709779@270", "helsinki_centre@385524,6671881@225"]
+    scenes: ["helsinki_centre@386124,6672241@270", "kotka@498036,6709779@270"]
     missions: 12
     seed: 0
     # city scale: a second of flight and a metre of error weigh as in the tunnel relative to the vehicle's own
