@@ -93,6 +93,18 @@ def test_a_plan_leaving_the_geofence_or_meeting_another_wind_is_refused(plan_dir
     _refused(tmp_path, [f"plan={plan_dir}", "backend=none", f"cfd_flow={tmp_path / 'no.h5'}"], "no CFD wind")
 
 
+def test_a_city_flight_without_its_cfd_names_the_command_that_makes_it(plan_dir, tmp_path):
+    plan = json.loads((plan_dir / "plan_cfd.json").read_text())
+    city = dict(plan, provenance=dict(plan["provenance"], scenario="helsinki_centre", scenario_option="helsinki",
+                                      cfd_flow=str(tmp_path / "none.h5")))
+    (tmp_path / "plan_city.json").write_text(json.dumps(city))
+    with pytest.raises(FlyTaskError) as info:
+        run(_compose([f"plan={tmp_path / 'plan_city.json'}", "backend=sim", f"paths.output_dir={tmp_path / 'o'}"]))
+    line = str(info.value)
+    assert "\n" not in line and "no CFD wind for scene 'helsinki_centre'" in line
+    assert "compute one with `python simulate.py scenario=helsinki speed=5 wind_from_deg=270`" in line
+
+
 def test_fly_py_exits_nonzero_with_the_reason(tmp_path):
     proc = subprocess.run([sys.executable, str(REPO / "fly.py"), f"plan={tmp_path / 'nope.json'}", "backend=none",
                            f"hydra.run.dir={tmp_path / 'run'}"], check=False, capture_output=True, text=True, timeout=120)

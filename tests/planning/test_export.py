@@ -154,3 +154,24 @@ def test_lonlat_conversion_is_the_inverse_of_itself():
     assert np.abs(to_lonlat(points - [385000.0, 6670000.0, 0.0], CRS, origin_xy=(385000.0, 6670000.0)) - geo).max() < 1e-9
     with pytest.raises(PlanningError, match="finite"):
         to_lonlat(np.array([[np.nan, 0.0, 0.0]]), CRS)
+
+
+def test_the_exported_mission_flies_its_straight_segments_rest_to_rest():
+    from windplan.planning.export import MissionCurve
+
+    wp = np.array([[0.0, 0.0, 10.0], [40.0, 0.0, 10.0], [40.0, 30.0, 20.0]])
+    curve = MissionCurve(wp, 5.0, 2.0)
+    # each segment: accelerate at 2 m/s^2 to 5 m/s (2.5 s, 6.25 m), cruise, brake; the second is 10 sqrt(10) m long
+    legs = [40.0, float(np.linalg.norm(wp[2] - wp[1]))]
+    assert curve.duration == pytest.approx(sum(2 * 2.5 + (L - 12.5) / 5.0 for L in legs))
+    t = np.linspace(0.0, curve.duration, 4001)
+    p, v, a = curve.position(t), curve.velocity(t), curve.acceleration(t)
+    np.testing.assert_allclose(p[0], wp[0]) and np.testing.assert_allclose(p[-1], wp[-1], atol=1e-9)
+    assert np.linalg.norm(v, axis=1).max() == pytest.approx(5.0) and np.linalg.norm(a, axis=1).max() == pytest.approx(2.0)
+    corner = np.argmin(np.abs(t - 2 * 2.5 - (40.0 - 12.5) / 5.0))
+    np.testing.assert_allclose(p[corner], wp[1], atol=1e-2) and np.testing.assert_allclose(v[corner], 0.0, atol=1e-2)
+    # on the segments: every sample lies on the polyline, and velocity is the derivative of position
+    off = np.minimum(np.abs(p[:, 1]) + np.abs(p[:, 2] - 10.0), np.abs(p[:, 0] - 40.0))
+    assert off.max() < 1e-9
+    np.testing.assert_allclose(np.diff(p, axis=0) / np.diff(t)[:, None], 0.5 * (v[1:] + v[:-1]), atol=2e-3)
+    np.testing.assert_allclose(curve.jerk(t), 0.0)

@@ -102,3 +102,21 @@ def test_the_bench_refuses_a_bad_request_in_one_line(tmp_path, capsys, args, lin
     lines = capsys.readouterr().err.strip().splitlines()
     assert code in (1, 2) and len(lines) == 1 and lines[0].startswith(line), lines
     assert not (tmp_path / "o").exists()
+
+
+def test_perturbed_vehicles_fly_the_same_plans_and_are_summarised_beside(scenario1_config, tmp_path):
+    from windplan.study import summarise_study
+
+    records = _study(scenario1_config, tmp_path / "p", tmp_path, missions=1, default_trials=0,
+                     labels=("naive", "naive_compensated", "vehicle_cfd"), perturbations=("mass=1.1", "drag=0.7"))
+    plans = records[0]["plans"]
+    assert set(plans["naive"]["variants"]) == set(plans["vehicle_cfd"]["variants"]) == {"mass=1.1", "drag=0.7"}
+    assert "variants" not in plans["naive_compensated"]  # only windplan.study.plans.VARIANT_LABELS fly them
+    nominal, heavy = plans["vehicle_cfd"]["flights"][0], plans["vehicle_cfd"]["variants"]["mass=1.1"][0]
+    assert heavy["seed"] == nominal["seed"] and heavy["mean_displacement_m"] != nominal["mean_displacement_m"]
+    assert 0 < plans["naive_compensated"]["wind_compensation"] <= 1  # the naive path, compensated for still air
+    summary = summarise_study(records, {"all": ["scenario1"]})["all"]["vehicle_cfd"]
+    assert set(summary["variants"]) == {"mass=1.1", "drag=0.7"} and summary["variants"]["drag=0.7"]["missions"] == 1
+    import json
+
+    assert json.loads((tmp_path / "p" / "study.json").read_text())["perturbations"] == ["mass=1.1", "drag=0.7"]

@@ -100,6 +100,33 @@ def test_the_vehicle_challenge_plans_on_its_own_field_and_judges_there(tmp_path,
     assert load_plan(tmp_path / "p" / "plan_cfd.json").weights["w2"] == 3.0 and paper[0]["regret"] == pytest.approx(0)
 
 
+def test_auto_plans_for_the_scenario_s_vehicle_where_it_is_calibrated_at_this_scale(tmp_path, coarse_flow):
+    import json
+
+    run(_compose("plan", ["challenge=auto", "source=cfd", *COARSE, f"paths.output_dir={tmp_path / 'a'}",
+                          f"cfd_flow={coarse_flow}"]))
+    plan = load_plan(tmp_path / "a" / "plan_cfd.json")
+    assert plan.provenance.challenge == "vehicle" and plan.provenance.vehicle.name == "crazyflie_brushless"
+    # a calibration fitted at city scale does not hold in the tunnel: auto falls back, vehicle names the command
+    city = json.loads((CONF_DIR.parent / "data" / "calibration" / "crazyflie_brushless.json").read_text())
+    city["provenance"]["dx_m"] = [4.0]
+    (tmp_path / "city.json").write_text(json.dumps(city))
+    run(_compose("plan", ["challenge=auto", f"challenge.calibration={tmp_path / 'city.json'}", "source=cfd", *COARSE,
+                          f"paths.output_dir={tmp_path / 'b'}", f"cfd_flow={coarse_flow}"]))
+    assert load_plan(tmp_path / "b" / "plan_cfd.json").provenance.challenge == "paper"
+    with pytest.raises(PlanTaskError) as info:
+        run(_compose("plan", ["challenge=vehicle", f"challenge.calibration={tmp_path / 'city.json'}", "source=cfd",
+                              *COARSE, f"paths.output_dir={tmp_path / 'c'}", f"cfd_flow={coarse_flow}"]))
+    line = str(info.value)
+    assert "\n" not in line and "vehicle 'crazyflie_brushless' has no calibration at this scenario's scale (dx = 0.25 m" \
+        in line and "`python bench/flight_study.py calibrate --vehicle crazyflie_brushless" in line
+    assert not (tmp_path / "c").exists() or _files(tmp_path / "c") == []
+    # a scenario whose vehicle has no calibration file plans on the paper's challenge too
+    run(_compose("plan", ["challenge=auto", "scenario.vehicle=crazyflie_2", "source=cfd", *COARSE,
+                          f"paths.output_dir={tmp_path / 'd'}", f"cfd_flow={coarse_flow}"]))
+    assert load_plan(tmp_path / "d" / "plan_cfd.json").provenance.challenge == "paper"
+
+
 @pytest.mark.parametrize(
     ("overrides", "message"),
     [
@@ -114,7 +141,7 @@ def test_the_vehicle_challenge_plans_on_its_own_field_and_judges_there(tmp_path,
         (["source=cfd"], "no CFD flow"),
         (["source=surrogate", "checkpoint=/nonexistent.ckpt"], "no surrogate checkpoint"),
         (["source=wind"], "unknown source"),
-        (["challenge.name=tke"], r"unknown challenge 'tke'; choose one of \['paper', 'vehicle'\]"),
+        (["challenge.name=tke"], r"unknown challenge 'tke'; choose one of \['paper', 'vehicle', 'auto'\]"),
         (["challenge=vehicle", "challenge.compensate_wind=maybe"], "challenge.compensate_wind must be true or false"),
         (["challenge=vehicle", "vehicle.mass_kg=0"], "mass_kg must be > 0, got 0"),
         (["challenge=vehicle", "vehicle.rotor_drag=-1e-6"], "rotor_drag must be >= 0, got -1e-06"),

@@ -101,8 +101,11 @@ def read_wind(cfg_path: Any, plan: Plan, data_dir: str | os.PathLike[str]) -> Wi
     path = next((c for c in candidates if c.exists()), None)
     if path is None:
         option = record.scenario_option or record.scenario
+        wind = "".join(f" {k}={v:g}" for k, v in (("speed", record.speed), ("wind_from_deg", record.wind_from_deg))
+                       if v is not None)
         raise FlyTaskError(f"no CFD wind for scene {record.scenario!r} (looked at {', '.join(map(str, candidates))}); "
-                           f"compute one with `python simulate.py scenario={option}` and pass cfd_flow=<run dir>/flow.h5")
+                           f"compute one with `python simulate.py scenario={option}{wind}` and pass "
+                           f"cfd_flow=<run dir>/flow.h5")
     try:
         sample = read_flow(path, against="the plans", grid=plan.shape, dx=plan.dx, origin=plan.origin.tolist(),
                            speed=record.speed, wind_from_deg=record.wind_from_deg)
