@@ -19,6 +19,9 @@ task_name: train
 # train: fit, then test the best checkpoint; eval: held-out metrics, baselines and figures of ckpt_path.
 mode: train
 seed: 0
+# torch's intra-op threads; null: torch's choice (one per core). On cores other work shares, one thread
+# is usually faster than two (bench/training.py measures both).
+threads: null
 # train: resume from this checkpoint; eval: the checkpoint to evaluate.
 ckpt_path: null
 test_after_fit: true

@@ -34,6 +34,43 @@ def shard_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return out
 
 
+def write_version_1(source: Path, out: Path) -> Path:
+    """Copies of the shards in ``source`` as dataset-v2 wrote them (schema version 1: no standard errors,
+    no error attributes), in ``out``."""
+    import h5py
+
+    from windplan.cfd import shards
+
+    out.mkdir(parents=True, exist_ok=True)
+    for path in shards.list_shards(source):
+        with h5py.File(path, "r") as src, h5py.File(out / path.name, "w") as dst:
+            dst.attrs.update(schema=shards.SCHEMA, schema_version=1, windplan_version="0.1.0", created_utc="2026-12-01")
+            for sid, group in src["samples"].items():
+                g = dst.create_group(f"samples/{sid}")
+                for name in shards.ARRAYS:
+                    g.create_dataset(name, data=group[name][...])
+                attrs = {k: v for k, v in group.attrs.items() if k in shards.SAMPLE_ATTRS}
+                attrs["schema_version"] = 1
+                g.attrs.update(attrs)
+    return out
+
+
+@pytest.fixture(scope="session")
+def noisy_shard_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """``shard_dir``'s geometries and speeds with sampling noise: standard errors of 20 % of each value
+    (plus 2 % of the channel's rms), the fields one draw of them (schema v2)."""
+    out = tmp_path_factory.mktemp("noisy")
+    write_synthetic_dataset(out, n_geometries=6, speeds=(2.0, 5.0), grid=(16, 16, 8), wind_from_deg=(270.0, 180.0),
+                            noise=0.2)
+    return out
+
+
+@pytest.fixture(scope="session")
+def v1_shard_dir(shard_dir: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """``shard_dir`` as schema-v1 shards (dataset-v2's format: no sampling errors)."""
+    return write_version_1(shard_dir, tmp_path_factory.mktemp("v1"))
+
+
 @pytest.fixture(scope="session")
 def trained_checkpoint(shard_dir: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
     """A width-4, depth-3 surrogate at dx 4 m after two real training steps, saved by Lightning."""

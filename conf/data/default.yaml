@@ -15,3 +15,4 @@ dx: null                # [m] keep only samples of this spacing (a campaign may 
 heldout_families: []    # geometry families held out whole (split `heldout`), e.g. [courtyards, staggered]
 heldout_geometries: []  # glob patterns of geometry ids held out too, e.g. ['helsinki_centre@3859*']
 k_transform: linear     # the network's k target: linear (k/U^2) or sqrt (sqrt(k)/U)
+cache: auto             # train/val decompressed in memory: auto (if <= half the free memory), memory, none

@@ -44,6 +44,10 @@ data:
 model:
   lr: 1.0e-3
   plateau_patience: 4
+  channels_last: true      # channels_last_3d: 1.1-1.3x per step at one thread (bench/training.py)
+# One torch thread: on these two shared cores two threads wait on each other at every operation
+# (bench/training.py: one thread is several times faster per step whenever other work runs).
+threads: 1
 trainer:
   max_epochs: 200
   max_time: "00:02:00:00"

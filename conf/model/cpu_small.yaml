@@ -16,3 +16,7 @@ optimizer:
   weight_decay: ${model.weight_decay}
 loss_weights: null       # per-channel loss weights [u, v, w, k]; null: equal
 loss: mse                # mse (normalised targets) or relative (the per-sample, per-channel nl2 squared)
+noise: none              # none, or inverse_variance: weight cells by 1/(1+(se/noise_tau)^2) (shard schema v2)
+noise_tau: 0.1           # [normalised target units] the error scale below which target noise stops mattering
+unconverged_k: keep      # keep, or mask: k of samples that reached the averaging cap unconverged is not learnt
+channels_last: false     # channels_last_3d memory layout in training

@@ -63,7 +63,7 @@ def test_datamodule_serves_padded_model_frame_batches(shard_dir):
 def test_statistics_come_from_the_training_split_only(shard_dir):
     dm = ShardDataModule(shard_dir, multiple=8, val=2 / 12, test=2 / 12)
     dm.setup("fit")
-    expected = compute_stats(((*read_model_frame(r), r.speed) for r in dm.split["train"]), dx=4.0)
+    expected = compute_stats(((*read_model_frame(r), r.speed) for r in dm.split["train"]), dx=4.0, grid=dm.grid)
     assert dm.stats == expected and dm.stats.n_samples == 8
     everything = compute_stats(((*read_model_frame(r), r.speed) for r in dm.refs), dx=4.0)
     assert not np.allclose(everything.mean, expected.mean)

@@ -112,3 +112,44 @@ def test_train_config_shape_follows_house_style():
                 continue
             assert defaults[key].default != value, f"trainer/{name}.yaml repeats the default {key}={value}"
     assert "api_key" not in (CONF_DIR / "logger" / "wandb.yaml").read_text().lower().replace("wandb_api_key", "")
+
+
+def test_noise_aware_training_logs_the_noise_floor_beside_the_error(noisy_shard_dir, tmp_path):
+    result = run(_compose(_tiny(noisy_shard_dir, tmp_path / "train", "trainer.limit_train_batches=2",
+                                "model.noise=inverse_variance", "model.unconverged_k=mask", "test_after_fit=false")))
+    assert np.isfinite(result["val/nl2"]) and 0 < result["val/floor_nl2"] < result["val/nl2"]
+    assert 0.1 < result["val/floor_nl2_u"] < 0.3  # 20 % of each value (+2 % of the rms) per cell
+    assert load_surrogate(result["best_model_path"]).net.config["width"] == 4  # it loads as any other
+
+
+def test_noise_aware_training_on_schema_1_data_is_refused_in_one_line(v1_shard_dir, tmp_path):
+    from windplan.data import DataError
+
+    with pytest.raises(DataError) as err:
+        run(_compose(_tiny(v1_shard_dir, tmp_path, "model.noise=inverse_variance")))
+    assert "\n" not in str(err.value) and "schema v1" in str(err.value) and "model.noise=none" in str(err.value)
+
+
+def test_evaluation_reports_the_noise_floor_for_a_checkpoint_trained_without_errors(trained_checkpoint,
+                                                                                    noisy_shard_dir, v1_shard_dir,
+                                                                                    tmp_path):
+    from windplan.data.datamodule import ShardDataModule
+    from windplan.data.dataset import read_model_frame_sample
+
+    summary = run(_compose(_tiny(noisy_shard_dir, tmp_path / "noisy", "mode=eval", f"ckpt_path={trained_checkpoint}")))
+    dm = ShardDataModule(noisy_shard_dir, multiple=4, val=0.17, test=0.17)
+    dm.prepare_split()
+    floors = []
+    for ref in dm.split["test"]:
+        s = read_model_frame_sample(ref, stderr=True)
+        fluid = s.fluid[None]
+        floors.append(np.linalg.norm((s.stderr * fluid).ravel()) / np.linalg.norm((s.fields * fluid).ravel()))
+    assert summary["n_with_errors"] == summary["n_samples"] == len(floors) == 2
+    assert summary["noise_floor"]["nl2"] == pytest.approx(np.mean(floors), rel=1e-4)
+    assert summary["model_vs_mean"]["nl2"] < summary["model"]["nl2"]
+    text = (tmp_path / "noisy" / "eval.md").read_text()
+    assert "| noise_floor |" in text and "| model_vs_mean |" in text
+    # The same checkpoint on data without sampling errors: the same kind of result, the floor unknown.
+    summary = run(_compose(_tiny(v1_shard_dir, tmp_path / "v1", "mode=eval", f"ckpt_path={trained_checkpoint}")))
+    assert np.isfinite(summary["model"]["nl2"]) and np.isnan(summary["noise_floor"]["nl2"])
+    assert "No sample carries sampling errors (shard schema v1)" in (tmp_path / "v1" / "eval.md").read_text()

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import logging
 import os
+import time
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -12,6 +13,7 @@ import lightning as L
 import numpy as np
 from torch.utils.data import DataLoader
 
+from windplan.data.cache import decide_cache, gib, sample_bytes
 from windplan.data.dataset import SampleRef, ShardDataset, Skipped, index_shards
 from windplan.data.errors import DataError
 from windplan.data.splits import SPLITS, geometries_of, heldout_geometries, split_by_geometry
@@ -40,7 +42,8 @@ class ShardDataModule(L.LightningDataModule):
     seed
         Seed of the split (independent of the training seed, so a sweep keeps its split).
     batch_size, num_workers, pin_memory
-        DataLoader options.
+        DataLoader options (``num_workers`` 0 loads in the training process: with the cache, an item is a
+        crop and a copy, cheaper than a worker's inter-process transfer).
     augment
         Mirror training samples across y (with v negated) with probability 1/2.
     stats_max_samples
@@ -62,6 +65,14 @@ class ShardDataModule(L.LightningDataModule):
         of one district).
     k_transform
         How the network sees k (:data:`windplan.data.stats.K_TRANSFORMS`), stored with the statistics.
+    cache
+        Keep the train and val splits decompressed in memory after one read at :meth:`setup`
+        (:data:`windplan.data.cache.CACHE_MODES`): ``auto`` if they take at most half the memory
+        available, else stream (one log line says so); ``memory`` always (a one-line
+        :class:`DataError` with both sizes if they do not fit); ``none`` stream from the shards.
+    stderr
+        Serve each sample's standard errors (``stderr``, ``converged`` in every item) for noise-aware
+        training; every train and val sample must carry them (shard schema v2).
     """
 
     def __init__(
@@ -83,6 +94,8 @@ class ShardDataModule(L.LightningDataModule):
         heldout_families: Sequence[str] = (),
         heldout_geometries: Sequence[str] = (),
         k_transform: str = "linear",
+        cache: str = "auto",
+        stderr: bool = False,
     ) -> None:
         super().__init__()
         self.data_dir = Path(data_dir)
@@ -103,6 +116,9 @@ class ShardDataModule(L.LightningDataModule):
         self.heldout_families = [str(f) for f in heldout_families or ()]
         self.heldout_patterns = [str(p) for p in heldout_geometries or ()]
         self.k_transform = str(k_transform)
+        self.cache = str(cache)
+        self.stderr = bool(stderr)
+        self._datasets: dict[str, ShardDataset] = {}
 
     # --- indexing and splitting ----------------------------------------------------------
     def prepare_split(self) -> None:
@@ -133,10 +149,30 @@ class ShardDataModule(L.LightningDataModule):
                  ", ".join(f"{n} {len(self.split[n])} samples / {len(geoms[n])} geometries" for n in SPLITS))
 
     def setup(self, stage: str | None = None) -> None:
-        """Split, then compute the statistics on the training split unless they were given."""
+        """Split, fill the cache (when fitting, see ``cache``), then compute the statistics on the training split
+        unless they were given."""
         self.prepare_split()
+        if stage in (None, "fit") and not self._datasets:
+            self.fill_cache()
         if self.stats is None:
             self.stats = self.compute_stats()
+
+    def fill_cache(self) -> bool:
+        """Decompress the train and val splits into memory if ``cache`` says so; returns whether it did."""
+        splits = [n for n in ("train", "val") if self.split.get(n)]
+        n = sum(len(self.split[s]) for s in splits)
+        need = sum(sample_bytes(r.grid, self.stderr) for s in splits for r in self.split[s])
+        if not decide_cache(self.cache, need, f"the {' and '.join(splits)} splits ({n} samples)"):
+            return False
+        t0 = time.perf_counter()
+        held = 0
+        for name in splits:
+            ds = self.dataset(name)
+            held += ds.fill_cache()
+            self._datasets[name] = ds
+        log.info("cached %d samples of the %s splits in memory: %s, read in %.1f s", n, "/".join(splits), gib(held),
+                 time.perf_counter() - t0)
+        return True
 
     def compute_stats(self) -> NormStats:
         """Normalisation statistics from (a seeded subset of) the training split only."""
@@ -144,8 +180,13 @@ class ShardDataModule(L.LightningDataModule):
         if self.stats_max_samples is not None and len(train) > self.stats_max_samples:
             pick = np.sort(np.random.default_rng(self.seed).choice(len(train), self.stats_max_samples, replace=False))
             train = [train[i] for i in pick]
-        ds = ShardDataset(train, self.grid, augment=False)  # type: ignore[arg-type]
-        stats = compute_stats(ds.iter_model_frame(), dx=self.dx, k_transform=self.k_transform)  # type: ignore[arg-type]
+        cached = self._datasets.get("train")
+        if cached is not None:  # the same samples, already decompressed
+            pick = {id(r) for r in train}
+            samples = (s for s, r in zip(cached.iter_model_frame(), cached.refs) if id(r) in pick)
+        else:
+            samples = ShardDataset(train, self.grid, augment=False).iter_model_frame()  # type: ignore[arg-type]
+        stats = compute_stats(samples, dx=self.dx, k_transform=self.k_transform, grid=self.grid)
         log.info("normalisation statistics from %d training samples: %s", stats.n_samples, stats)
         return stats
 
@@ -160,7 +201,10 @@ class ShardDataModule(L.LightningDataModule):
             raise DataError(f"split {split!r} is empty ({split}={getattr(self, split, 0)!r}, "
                             f"{len({r.geometry_id for r in self.refs})} geometries in {self.data_dir})")
         aug = (split == "train" and self.augment) if augment is None else augment
-        return ShardDataset(refs, self.grid, augment=aug)  # type: ignore[arg-type]
+        cached = self._datasets.get(split)
+        if cached is not None and cached.augment == aug:
+            return cached
+        return ShardDataset(refs, self.grid, augment=aug, stderr=self.stderr)  # type: ignore[arg-type]
 
     def _loader(self, split: str, shuffle: bool) -> DataLoader:
         return DataLoader(self.dataset(split), batch_size=self.batch_size, shuffle=shuffle,

@@ -31,8 +31,9 @@ from windplan.cfd.shards import (
     read_group,
     required_attrs,
 )
+from windplan.data.cache import SampleCache
 from windplan.data.errors import DataError
-from windplan.data.frames import model_frame_sample
+from windplan.data.frames import ModelFrameSample, model_frame
 from windplan.data.transforms import fit_grid, mirror_y
 from windplan.geometry.procedural import family_of
 
@@ -52,6 +53,8 @@ class SampleRef:
     grid: tuple[int, int, int]
     origin: tuple[float, float, float]
     family: str = "unknown"  # the geometry's family (windplan.geometry.procedural.family_of)
+    has_stderr: bool = False  # the sample carries standard errors (shard schema >= 2)
+    converged: int = -1  # schema 2: 1 converged, 0 reached its cap unconverged, -1 fixed schedule or schema 1
 
     @property
     def label(self) -> str:
@@ -99,7 +102,7 @@ def _ref_of(group: Any, path: Path) -> SampleRef:
                      wind_from_deg=float(attrs["wind_from_deg"]), dx=float(attrs["dx"]),
                      grid=tuple(int(n) for n in grid),  # type: ignore[arg-type]
                      origin=tuple(float(v) for v in np.asarray(attrs["origin"]).ravel()),  # type: ignore[arg-type]
-                     family=family)
+                     family=family, has_stderr=version >= 2, converged=int(attrs.get("converged", -1)))
 
 
 def index_shards(directory: str | os.PathLike[str], check_finite: bool = True, dx: float | None = None) -> tuple[list[SampleRef], list[Skipped]]:
@@ -217,8 +220,16 @@ def read_model_frame(ref: SampleRef, handles: _Handles | None = None) -> tuple[n
     :func:`windplan.data.frames.model_frame_sample`. Raises :class:`ShardError` naming
     the shard and the sample if its arrays are missing or hold NaN/Inf.
     """
+    s = read_model_frame_sample(ref, handles)
+    return s.sdf, s.fields, s.fluid
+
+
+def read_model_frame_sample(ref: SampleRef, handles: _Handles | None = None, stderr: bool = False) -> ModelFrameSample:
+    """:func:`read_model_frame` as a :class:`~windplan.data.frames.ModelFrameSample`, with the standard errors
+    in the model frame if ``stderr`` (None for a schema-v1 sample, which has none)."""
     sample = read_sample(ref, handles)
-    return model_frame_sample(sample.occupancy, sample.sdf, sample.fields, ref.dx, ref.origin, ref.wind_from_deg)
+    return model_frame(sample.occupancy, sample.sdf, sample.fields, ref.dx, ref.origin, ref.wind_from_deg,
+                       stderr=sample.stderr if stderr else None)
 
 
 class ShardDataset(Dataset):
@@ -229,26 +240,63 @@ class ShardDataset(Dataset):
     ``sdf`` (1, X, Y, Z) [m], padding holds the sample's largest distance ("far");
     ``fields`` (4, X, Y, Z) u, v, w [m/s, model frame], k [m^2/s^2], padding 0;
     ``fluid`` (1, X, Y, Z) float 1/0, 0 in solids, padding and cells outside the world domain;
-    ``speed`` () [m/s]; ``index`` () position in this dataset; ``label`` str.
+    ``speed`` () [m/s]; ``index`` () position in this dataset; ``label`` str; and with ``stderr``:
+    ``stderr`` (4, X, Y, Z) the standard errors of ``fields`` [their units], 0 in solids and padding,
+    and ``converged`` () the sample's flag (1, 0 or -1, see :class:`SampleRef`).
+
+    ``stderr`` needs every sample to carry errors (schema v2; :class:`DataError` naming the first
+    that does not). :meth:`fill_cache` keeps every sample decompressed in memory; items are the
+    same either way.
     """
 
-    def __init__(self, refs: Sequence[SampleRef], grid: tuple[int, int, int], augment: bool = False) -> None:
+    def __init__(self, refs: Sequence[SampleRef], grid: tuple[int, int, int], augment: bool = False,
+                 stderr: bool = False) -> None:
         self.refs = list(refs)
         self.grid = tuple(grid)
         self.augment = augment
+        self.stderr = bool(stderr)
+        if self.stderr:
+            missing = [r for r in self.refs if not r.has_stderr]
+            if missing:
+                raise DataError(f"noise-aware training needs each sample's sampling errors (shard schema v2), but "
+                                f"{len(missing)} of {len(self.refs)} samples have none (schema v1, e.g. "
+                                f"{missing[0].label}): train without them (model.noise=none)")
         self._handles = _Handles()
+        self._cache: SampleCache | None = None
 
     def __len__(self) -> int:
         return len(self.refs)
 
+    @property
+    def cached(self) -> bool:
+        return self._cache is not None
+
+    def fill_cache(self) -> int:
+        """Read and decompress every sample into memory once; returns the bytes held. Items then never
+        touch the shards (the handles are closed)."""
+        cache = SampleCache()
+        for i in range(len(self.refs)):
+            cache.put(i, self._read(i))
+        self._handles.close()
+        self._cache = cache
+        return cache.nbytes
+
+    def _read(self, index: int) -> ModelFrameSample:
+        if self._cache is not None:
+            return self._cache.get(index)
+        return read_model_frame_sample(self.refs[index], self._handles, stderr=self.stderr)
+
     def __getitem__(self, index: int) -> dict[str, Any]:
         ref = self.refs[index]
-        sdf, fields, fluid = read_model_frame(ref, self._handles)
+        s = self._read(index)
+        sdf, fields, fluid, se = s.sdf, s.fields, s.fluid, s.stderr
         # torch's RNG is seeded per worker by the DataLoader, so flips are reproducible under seed_everything.
         if self.augment and torch.rand(()) < 0.5:
             sdf, fields, fluid = mirror_y(sdf, fields, fluid)
+            if se is not None:
+                se = np.ascontiguousarray(se[:, :, ::-1, :])  # errors are magnitudes: v's keeps its sign
         far = float(sdf.max())
-        return {
+        item = {
             "sdf": torch.from_numpy(fit_grid(sdf[None], self.grid, far)),
             "fields": torch.from_numpy(fit_grid(fields, self.grid, 0.0)),
             "fluid": torch.from_numpy(fit_grid(fluid[None].astype(np.float32), self.grid, 0.0)),
@@ -256,8 +304,13 @@ class ShardDataset(Dataset):
             "index": torch.tensor(index),
             "label": ref.label,
         }
+        if self.stderr:
+            item["stderr"] = torch.from_numpy(fit_grid(se, self.grid, 0.0))  # type: ignore[arg-type]
+            item["converged"] = torch.tensor(ref.converged)
+        return item
 
     def iter_model_frame(self) -> Iterator[tuple[np.ndarray, np.ndarray, np.ndarray, float]]:
         """Unpadded, unaugmented ``(sdf, fields, fluid, speed)`` of every sample, in order."""
-        for ref in self.refs:
-            yield (*read_model_frame(ref, self._handles), ref.speed)
+        for i, ref in enumerate(self.refs):
+            s = self._read(i)
+            yield s.sdf, s.fields, s.fluid, ref.speed

@@ -11,12 +11,33 @@ inference inputs come from one code path.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
-from windplan.geometry.rotation import fields_to_model, model_cells_inside_world, to_model_frame
+from windplan.geometry.rotation import fields_to_model, model_cells_inside_world, to_model_frame, variances_to_model
 from windplan.geometry.scene import Scene
 
-__all__ = ["model_frame_sample"]
+__all__ = ["ModelFrameSample", "model_frame", "model_frame_sample"]
+
+
+@dataclass(frozen=True)
+class ModelFrameSample:
+    """One sample as the surrogate sees it, unpadded, in physical units and the model frame.
+
+    ``sdf`` ``(nx, ny, nz)`` [m]; ``fields`` ``(4, nx, ny, nz)`` u, v, w [m/s], k [m^2/s^2], 0 in
+    solids; ``fluid`` ``(nx, ny, nz)`` bool; ``stderr`` ``(4, nx, ny, nz)`` the standard errors of
+    ``fields`` [their units], 0 in solids, or None (a schema-v1 sample, or not asked for).
+    """
+
+    sdf: np.ndarray
+    fields: np.ndarray
+    fluid: np.ndarray
+    stderr: np.ndarray | None = None
+
+    @property
+    def nbytes(self) -> int:
+        return sum(a.nbytes for a in (self.sdf, self.fields, self.fluid, self.stderr) if a is not None)
 
 
 def model_frame_sample(
@@ -50,6 +71,17 @@ def model_frame_sample(
     fluid
         ``(nx, ny, nz)`` bool: fluid cells inside the world domain (where the loss counts).
     """
+    s = model_frame(occupancy, sdf, fields, dx, origin, wind_from_deg)
+    return s.sdf, s.fields, s.fluid
+
+
+def model_frame(occupancy: np.ndarray, sdf: np.ndarray, fields: np.ndarray, dx: float,
+                origin: tuple[float, float, float], wind_from_deg: float,
+                stderr: np.ndarray | None = None) -> ModelFrameSample:
+    """:func:`model_frame_sample` as a :class:`ModelFrameSample`, with the standard errors ``stderr``
+    ``(4, nx, ny, nz)`` (world frame) turned into the model frame too: their variances are resampled
+    (:func:`~windplan.geometry.rotation.variances_to_model`: u and v mix with the squared rotation, their
+    covariance taken as 0) and the square root taken."""
     world = Scene(np.asarray(occupancy, dtype=bool), dx=dx, origin=origin)
     model = to_model_frame(world, wind_from_deg)
     if model is world:
@@ -60,4 +92,9 @@ def model_frame_sample(
     solid = model.occupancy
     model_fields[:, solid] = 0.0
     fluid = ~solid & model_cells_inside_world(world, wind_from_deg)
-    return model_sdf, model_fields, fluid
+    model_se = None
+    if stderr is not None:
+        var = variances_to_model(np.square(np.asarray(stderr, dtype=np.float32)), world, wind_from_deg)
+        model_se = np.sqrt(np.maximum(var, 0.0)).astype(np.float32)
+        model_se[:, solid] = 0.0
+    return ModelFrameSample(model_sdf, model_fields, fluid, model_se)

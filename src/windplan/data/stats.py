@@ -16,7 +16,7 @@ speed (the "mean field scaled by speed" baseline is this scaling applied to the 
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
@@ -60,6 +60,23 @@ def fields_to_targets(fields: torch.Tensor, speed: torch.Tensor, stats: NormStat
     return (x - mean) / std
 
 
+def stderr_to_targets(stderr: torch.Tensor, fields: torch.Tensor, speed: torch.Tensor, stats: NormStats) -> torch.Tensor:
+    """Standard errors ``(B, C, ...)`` of ``fields`` (physical units) in the units of the normalised targets of
+    :func:`fields_to_targets`: divided by the speed scaling and the channel's std. Under the ``sqrt`` k
+    transform, k's error is the half-width of ``[sqrt(k - se), sqrt(k + se)]`` (finite at k = 0, where the
+    derivative of the square root is not)."""
+    factors = _factors(speed, fields, stats.channels)
+    x = stderr / factors
+    if stats.k_transform == "sqrt" and "k" in stats.channels:
+        k = stats.channels.index("k")
+        kk = (fields[:, k:k + 1] / factors[:, k:k + 1]).clamp_min(0.0)
+        sk = x[:, k:k + 1]
+        half = 0.5 * (torch.sqrt(kk + sk) - torch.sqrt((kk - sk).clamp_min(0.0)))
+        x = torch.cat([x[:, :k], half, x[:, k + 1:]], dim=1)
+    std = torch.as_tensor(stats.std, dtype=x.dtype, device=x.device).view(1, -1, *([1] * (x.ndim - 2)))
+    return x / std
+
+
 def targets_to_fields(targets: torch.Tensor, speed: torch.Tensor, stats: NormStats) -> torch.Tensor:
     """Inverse of :func:`fields_to_targets` (k comes back >= 0 under the ``sqrt`` transform)."""
     mean = torch.as_tensor(stats.mean, dtype=targets.dtype, device=targets.device).view(1, -1, *([1] * (targets.ndim - 2)))
@@ -92,6 +109,16 @@ class NormStats:
         How many training samples the statistics were computed from.
     channels
         Names of the target channels, in order.
+    k_transform
+        How k is presented to the network (:data:`K_TRANSFORMS`).
+    grid
+        The training grid ``(X, Y, Z)`` the network saw (samples fitted to it), or None (older
+        checkpoints): inference over larger grids slides a window of this size.
+    sdf_max
+        Per height level ``k`` of the training grid, the largest signed distance [m] in any training
+        sample at that height, or None (older checkpoints): inference clips its inputs to it.
+    sdf_min
+        The most negative signed distance [m] (deepest inside a building) in training, or None.
     """
 
     mean: list[float]
@@ -104,6 +131,9 @@ class NormStats:
     n_samples: int
     channels: list[str] = field(default_factory=lambda: list(FIELD_CHANNELS))
     k_transform: str = "linear"
+    grid: list[int] | None = None
+    sdf_max: list[float] | None = None
+    sdf_min: float | None = None
 
     def __post_init__(self) -> None:
         if self.k_transform not in K_TRANSFORMS:
@@ -122,7 +152,9 @@ class NormStats:
                       speed_scale=float(values["speed_scale"]), speed_min=float(values["speed_min"]),
                       speed_max=float(values["speed_max"]), n_samples=int(values["n_samples"]),
                       channels=[str(c) for c in values["channels"]],
-                      k_transform=str(values.get("k_transform", "linear")))  # older checkpoints: linear
+                      k_transform=str(values.get("k_transform", "linear")),  # older checkpoints: linear
+                      grid=_optional(values.get("grid"), int), sdf_max=_optional(values.get("sdf_max"), float),
+                      sdf_min=None if values.get("sdf_min") is None else float(values["sdf_min"]))
         except (KeyError, TypeError, ValueError) as exc:
             raise DataError(f"normalisation statistics are incomplete or malformed: {exc!r}") from None
         if len(out.mean) != len(out.channels) or len(out.std) != len(out.channels):
@@ -133,14 +165,20 @@ class NormStats:
         return out
 
 
+def _optional(values: Any, kind: type) -> list[Any] | None:
+    return None if values is None else [kind(v) for v in values]
+
+
 def compute_stats(samples: Iterable[tuple[np.ndarray, np.ndarray, np.ndarray, float]], dx: float,
-                  k_transform: str = "linear") -> NormStats:
+                  k_transform: str = "linear", grid: Sequence[int] | None = None) -> NormStats:
     """Statistics of model-frame samples ``(sdf, fields, fluid, speed)``, accumulated in float64.
 
     ``sdf`` and ``fluid`` are ``(nx, ny, nz)``, ``fields`` ``(4, nx, ny, nz)``, ``speed`` [m/s].
     Targets are divided by :func:`speed_scale_factors` first (and k transformed by
     ``k_transform``). A channel that is constant over the fluid cells (e.g. all speeds 0)
-    gets std 1, so that normalising never divides by zero.
+    gets std 1, so that normalising never divides by zero. ``grid`` (the training grid) is
+    recorded as it is; the range of the signed distance (its maximum per height level, its
+    minimum) is taken over every cell of the samples.
     """
     if k_transform not in K_TRANSFORMS:
         raise DataError(f"unknown k transform {k_transform!r}; choose one of {K_TRANSFORMS}")
@@ -152,7 +190,14 @@ def compute_stats(samples: Iterable[tuple[np.ndarray, np.ndarray, np.ndarray, fl
     sdf1 = sdf2 = 0.0
     speeds: list[float] = []
     height = 0.0
+    sdf_max = np.full(0, -np.inf)
+    sdf_min = np.inf
     for sdf, fields, fluid, speed in samples:
+        level_max = sdf.max(axis=(0, 1)).astype(np.float64)
+        if len(level_max) > len(sdf_max):
+            sdf_max = np.concatenate([sdf_max, np.full(len(level_max) - len(sdf_max), -np.inf)])
+        sdf_max[: len(level_max)] = np.maximum(sdf_max[: len(level_max)], level_max)
+        sdf_min = min(sdf_min, float(sdf.min()))
         vals = fields[:, fluid].astype(np.float64) / speed_scale_factors(speed)[0][:, None]
         if k_transform == "sqrt":
             vals[k_index] = np.sqrt(np.maximum(vals[k_index], 0.0))
@@ -176,4 +221,6 @@ def compute_stats(samples: Iterable[tuple[np.ndarray, np.ndarray, np.ndarray, fl
     return NormStats(mean=[float(v) for v in mean], std=[float(v) for v in std],
                      sdf_scale=sdf_std if sdf_std > 1e-6 else float(dx), height_scale=float(height),
                      speed_scale=speed_max if speed_max > 0 else 1.0, speed_min=min(speeds),
-                     speed_max=speed_max, n_samples=n, k_transform=k_transform)
+                     speed_max=speed_max, n_samples=n, k_transform=k_transform,
+                     grid=None if grid is None else [int(g) for g in grid], sdf_max=[float(v) for v in sdf_max],
+                     sdf_min=sdf_min)

@@ -78,13 +78,21 @@ def write_synthetic_dataset(
     wind_from_deg: Sequence[float] = (270.0,),
     seed: int = 0,
     samples_per_shard: int = 2,
+    noise: float = 0.0,
 ) -> list[Path]:
     """Write ``n_geometries`` x ``len(speeds)`` synthetic samples as shards in ``directory``.
 
     Sample ``j`` of geometry ``g`` blows from ``wind_from_deg[(g + j) % len(wind_from_deg)]``;
     ``geometry_id`` is ``geom-<g>``. Returns the shard paths.
+
+    ``noise`` 0 writes the fields as exact (zero standard errors). Above 0 the fields are those of a
+    time average of finite length: each cell's standard error is ``noise * (|f| + 0.1 * rms(f))`` per
+    channel (largest where the flow is strongest or k peaks), the written fields carry one draw of it
+    (k kept >= 0), and ``sampling_error`` and ``converged = 1`` say so. The same ``seed`` gives the same
+    geometries and noise-free fields whatever ``noise`` is.
     """
     rng = np.random.default_rng(seed)
+    noise_rng = np.random.default_rng([seed, 1])
     samples: list[Sample] = []
     for g in range(n_geometries):
         occ = box_occupancy(grid, rng)
@@ -95,13 +103,26 @@ def write_synthetic_dataset(
             fields = fields_to_world(model_frame_flow(model.occupancy, dx, float(speed)), model)
             fields[:, occ] = 0.0
             fields[3] = np.maximum(fields[3], 0.0)
+            errors = exact_error_attrs()
+            stderr = np.zeros_like(fields)
+            if noise > 0:
+                fluid = ~occ
+                rms = np.sqrt(np.mean(np.square(fields[:, fluid]), axis=1))
+                stderr = (noise * (np.abs(fields) + 0.1 * rms[:, None, None, None])).astype(np.float32)
+                stderr[:, occ] = 0.0
+                fields = (fields + stderr * noise_rng.standard_normal(fields.shape)).astype(np.float32)
+                fields[:, occ] = 0.0
+                fields[3] = np.maximum(fields[3], 0.0)
+                rel = np.linalg.norm(stderr[:, fluid], axis=1) / np.maximum(np.linalg.norm(fields[:, fluid], axis=1), 1e-12)
+                errors = dict(errors, sampling_error=[float(v) for v in rel], converged=1,
+                              averaging={"mode": "synthetic", "noise": noise})
             attrs = sample_attrs(speed=float(speed), wind_from_deg=wfrom, dx=dx, grid=list(grid),
                                  origin=[0.0, 0.0, 0.0], geometry_source={"kind": "synthetic", "seed": seed},
                                  geometry_id=f"geom-{g}", engine="synthetic", engine_version="0",
                                  schedule={"steps": 0}, seed=seed, wall_time_s=0.0, verdict="stable",
-                                 **exact_error_attrs())
+                                 **errors)
             samples.append(Sample(f"g{g:03d}-s{j:02d}", signed_distance(occ, dx), occ, fields, attrs,
-                                  stderr=np.zeros_like(fields)))
+                                  stderr=stderr))
     directory = Path(directory)
     paths = []
     for n, start in enumerate(range(0, len(samples), samples_per_shard)):

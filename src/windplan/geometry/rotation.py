@@ -171,3 +171,10 @@ def fields_to_model(fields: np.ndarray, world_scene: Scene, wind_from_deg: float
     domain take the nearest world value (see :func:`model_cells_inside_world`).
     """
     return _turn_fields(fields, world_scene, -flow_angle_deg(wind_from_deg), vector_channels)
+
+
+def variances_to_model(variances: np.ndarray, world_scene: Scene, wind_from_deg: float,
+                       vector_channels: tuple[int, int] = (0, 1)) -> np.ndarray:
+    """:func:`fields_to_model` for variances ``(channels, nx, ny, nz)`` of u, v, ... [(m/s)^2, ...]: the inverse
+    of :func:`variances_to_world` (covariances of the horizontal components taken as 0)."""
+    return _turn_fields(variances, world_scene, -flow_angle_deg(wind_from_deg), vector_channels, variances=True)

@@ -18,7 +18,7 @@ import torch
 
 from windplan import __version__
 from windplan.conventions import FIELD_CHANNELS
-from windplan.data.stats import NormStats, fields_to_targets, targets_to_fields
+from windplan.data.stats import NormStats, fields_to_targets, stderr_to_targets, targets_to_fields
 from windplan.model.film_unet import FilmUNet
 from windplan.model.metrics import normalised_l2
 from windplan.model.schema import CHECKPOINT_FORMAT, CHECKPOINT_KEY, normalise_inputs
@@ -29,6 +29,10 @@ OptimizerFactory = Callable[[Iterable[torch.nn.Parameter]], torch.optim.Optimize
 
 #: Training losses (see :meth:`SurrogateModule._loss`).
 LOSSES = ("mse", "relative")
+#: How the loss uses the targets' sampling errors (see :meth:`SurrogateModule._noise_weights`).
+NOISE = ("none", "inverse_variance")
+#: What the loss does with k of a sample that reached its averaging cap unconverged (``converged == 0``).
+UNCONVERGED_K = ("keep", "mask")
 
 
 class SurrogateModule(L.LightningModule):
@@ -60,6 +64,18 @@ class SurrogateModule(L.LightningModule):
         normalised L2: the metric itself); see :meth:`_loss`.
     image_every_n_epochs
         Log target / prediction slices of the first validation sample to W&B this often.
+    noise
+        ``none``: every fluid cell counts alike. ``inverse_variance``: each cell and channel is weighted by
+        ``1 / (1 + (se / noise_tau)^2)``, ``se`` the target's standard error in normalised units (needs
+        batches with ``stderr``: data of shard schema v2); see :meth:`_noise_weights`.
+    noise_tau
+        The error [normalised target units] below which a target's noise stops mattering (the model's
+        own error scale); ``inverse_variance`` only.
+    unconverged_k
+        ``mask``: k of samples flagged ``converged == 0`` (averaging cap reached) does not enter the loss.
+    channels_last
+        Train in the ``channels_last_3d`` memory layout (oneDNN convolutions skip layout reorders; measured
+        by ``bench/training.py``). Not stored as part of the network: inference picks its own.
     """
 
     def __init__(
@@ -79,6 +95,10 @@ class SurrogateModule(L.LightningModule):
         image_every_n_epochs: int = 1,
         loss_weights: Sequence[float] | None = None,
         loss: str = "mse",
+        noise: str = "none",
+        noise_tau: float = 0.1,
+        unconverged_k: str = "keep",
+        channels_last: bool = False,
     ) -> None:
         super().__init__()
         # Config containers (a Hydra DictConfig) are turned into builtins, which a weights-only load accepts.
@@ -90,14 +110,24 @@ class SurrogateModule(L.LightningModule):
                                    "plateau_patience": plateau_patience,
                                    "image_every_n_epochs": int(image_every_n_epochs),
                                    "loss_weights": None if loss_weights is None else [float(w) for w in loss_weights],
-                                   "loss": str(loss)})
+                                   "loss": str(loss), "noise": str(noise), "noise_tau": float(noise_tau),
+                                   "unconverged_k": str(unconverged_k), "channels_last": bool(channels_last)})
         if loss not in LOSSES:
             raise ValueError(f"unknown loss {loss!r}; choose one of {LOSSES}")
+        if noise not in NOISE or unconverged_k not in UNCONVERGED_K:
+            raise ValueError(f"noise must be one of {NOISE} and unconverged_k one of {UNCONVERGED_K}; "
+                             f"got {noise!r}, {unconverged_k!r}")
+        if not float(noise_tau) > 0:
+            raise ValueError(f"noise_tau must be > 0, got {noise_tau!r}")
+        if self.noise_aware and loss != "mse":
+            raise ValueError(f"noise-aware training weights the mse loss; loss={loss!r} takes noise=none")
         self.stats = NormStats.from_dict(stats)
         if self.stats.channels != channels:
             raise ValueError(f"statistics are for channels {self.stats.channels}, the model for {channels}")
         self.net = FilmUNet(in_channels=2, out_channels=len(channels), width=width, depth=depth, emb_dim=emb_dim,
                             max_width=max_width, max_groups=max_groups)
+        self.memory_format = torch.channels_last_3d if channels_last else torch.contiguous_format
+        self.net.to(memory_format=self.memory_format)
         self.optimizer_factory = optimizer
         weights = torch.ones(len(channels)) if loss_weights is None else torch.tensor([float(w) for w in loss_weights])
         if weights.shape != (len(channels),) or not bool(torch.all(weights >= 0)) or float(weights.sum()) <= 0:
@@ -110,9 +140,14 @@ class SurrogateModule(L.LightningModule):
     def multiple(self) -> int:
         return self.net.multiple
 
+    @property
+    def noise_aware(self) -> bool:
+        """Whether the loss needs each batch's ``stderr`` and ``converged`` (see ``noise``, ``unconverged_k``)."""
+        return self.hparams.noise != "none" or self.hparams.unconverged_k != "keep"
+
     def forward(self, sdf: torch.Tensor, speed: torch.Tensor) -> torch.Tensor:
         """Normalised prediction ``(B, C, X, Y, Z)`` from ``sdf`` ``(B, 1, X, Y, Z)`` [m] and ``speed`` ``(B,)`` [m/s]."""
-        x = normalise_inputs(sdf, self.hparams.dx, self.stats)
+        x = normalise_inputs(sdf, self.hparams.dx, self.stats).contiguous(memory_format=self.memory_format)
         return self.net(x, speed / self.stats.speed_scale)
 
     def denormalise(self, pred: torch.Tensor, speed: torch.Tensor) -> torch.Tensor:
@@ -123,17 +158,46 @@ class SurrogateModule(L.LightningModule):
         return fields_to_targets(fields, speed, self.stats)
 
     # --- steps ---------------------------------------------------------------------------
-    def _loss(self, pred_n: torch.Tensor, fields: torch.Tensor, fluid: torch.Tensor, speed: torch.Tensor) -> torch.Tensor:
+    def _noise_weights(self, batch: Mapping[str, Any]) -> torch.Tensor | None:
+        """Per-cell, per-channel loss weights ``(B, C, X, Y, Z)`` from the targets' sampling errors, or None.
+
+        ``inverse_variance``: ``1 / (1 + (se_n / noise_tau)^2)``. This is the Gaussian likelihood's weight
+        ``1 / (tau^2 + se_n^2)`` (a model error of scale ``tau`` plus the target's own noise) scaled to 1 where
+        the target is exact: cells the CFD did not pin down (wakes, k near separation) stop dominating the
+        loss, and the minimiser is still the mean flow because the weights do not depend on the target's
+        value. ``unconverged_k=mask`` zeroes k of samples flagged ``converged == 0``.
+        """
+        if not self.noise_aware:
+            return None
+        if "stderr" not in batch:
+            raise ValueError("noise-aware training needs batches with the targets' sampling errors: build the data "
+                             "module with stderr=True (data of shard schema v2)")
+        fields, speed = batch["fields"], batch["speed"]
+        w = torch.ones_like(fields)
+        if self.hparams.noise == "inverse_variance":
+            se_n = stderr_to_targets(batch["stderr"], fields, speed, self.stats)
+            w = 1.0 / (1.0 + torch.square(se_n / self.hparams.noise_tau))
+        if self.hparams.unconverged_k == "mask" and "k" in self.hparams.channels:
+            k = self.hparams.channels.index("k")
+            keep = (batch["converged"] != 0).to(w.dtype).view(-1, *([1] * (w.ndim - 1)))
+            w = torch.cat([w[:, :k], w[:, k:k + 1] * keep, w[:, k + 1:]], dim=1)
+        return w
+
+    def _loss(self, pred_n: torch.Tensor, fields: torch.Tensor, fluid: torch.Tensor, speed: torch.Tensor,
+              noise_weights: torch.Tensor | None = None) -> torch.Tensor:
         """The training loss over fluid cells (padding and solids excluded), each channel weighted by
         ``loss_weights`` (normalised to a mean of 1).
 
         ``mse``: mean squared error of the normalised targets. ``relative``: the mean over samples and
         channels of ``||pred_c - target_c||^2 / (||target_c||^2 + floor_c)`` in physical units, i.e. the
         squared per-sample normalised L2 the model is judged by, per channel; ``floor_c`` (1 % of the
-        batch's mean ``||target_c||^2``) keeps near-calm samples from dominating.
+        batch's mean ``||target_c||^2``) keeps near-calm samples from dominating. ``noise_weights``
+        (:meth:`_noise_weights`, mse only) make it the weighted mean over cells and channels.
         """
         if self.hparams.loss == "mse":
             err = torch.square(pred_n - self.normalise(fields, speed)) * fluid * self.loss_weights
+            if noise_weights is not None:
+                return (err * noise_weights).sum() / (noise_weights * fluid).sum().clamp_min(1e-6)
             return err.sum() / (fluid.sum().clamp_min(1.0) * pred_n.shape[1])
         pred = self.denormalise(pred_n, speed)
         err = torch.square((pred - fields) * fluid).flatten(2).sum(-1)  # (B, C)
@@ -143,15 +207,15 @@ class SurrogateModule(L.LightningModule):
 
     def training_step(self, batch: dict[str, Any], batch_idx: int) -> torch.Tensor:
         pred_n = self(batch["sdf"], batch["speed"])
-        loss = self._loss(pred_n, batch["fields"], batch["fluid"], batch["speed"])
+        loss = self._loss(pred_n, batch["fields"], batch["fluid"], batch["speed"], self._noise_weights(batch))
         self.log("train/loss", loss, prog_bar=True, batch_size=batch["sdf"].shape[0])
         return loss
 
     def _evaluate(self, batch: dict[str, Any], stage: str) -> None:
         pred_n = self(batch["sdf"], batch["speed"])
         bsz = batch["sdf"].shape[0]
-        self.log(f"{stage}/loss", self._loss(pred_n, batch["fields"], batch["fluid"], batch["speed"]), batch_size=bsz,
-                 sync_dist=True)
+        self.log(f"{stage}/loss", self._loss(pred_n, batch["fields"], batch["fluid"], batch["speed"],
+                                             self._noise_weights(batch)), batch_size=bsz, sync_dist=True)
         pred = self.denormalise(pred_n, batch["speed"]) * batch["fluid"]
         for name, chans in [("nl2", None), *((f"nl2_{c}", [i]) for i, c in enumerate(self.hparams.channels))]:
             nl2, valid = normalised_l2(pred, batch["fields"], batch["fluid"], chans)
@@ -160,9 +224,20 @@ class SurrogateModule(L.LightningModule):
             value = nl2.sum() / max(n, 1)
             self.log(f"{stage}/{name}", value, batch_size=max(n, 1), prog_bar=name == "nl2" and stage == "val",
                      sync_dist=True)
+        if "stderr" in batch:
+            self._log_noise_floor(batch, stage)
         if stage == "val" and self._image_batch is None:
             self._image_batch = {"target": batch["fields"][0].detach().cpu(), "pred": pred[0].detach().cpu(),
                                  "fluid": batch["fluid"][0, 0].detach().cpu() > 0}
+
+    def _log_noise_floor(self, batch: dict[str, Any], stage: str) -> None:
+        """``<stage>/floor_nl2...``: the error a perfect model would show against these targets (their
+        standard errors over their norm), beside the model's ``<stage>/nl2...``."""
+        fields, fluid = batch["fields"], batch["fluid"]
+        for name, chans in [("nl2", None), *((f"nl2_{c}", [i]) for i, c in enumerate(self.hparams.channels))]:
+            nl2, valid = normalised_l2(fields + batch["stderr"], fields, fluid, chans)
+            n = int(valid.sum())
+            self.log(f"{stage}/floor_{name}", nl2.sum() / max(n, 1), batch_size=max(n, 1), sync_dist=True)
 
     def validation_step(self, batch: dict[str, Any], batch_idx: int) -> None:
         self._evaluate(batch, "val")

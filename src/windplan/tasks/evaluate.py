@@ -10,6 +10,18 @@ that need no network:
                   (velocities by U, TKE by U^2), multiplied back by the sample's speed:
                   the flow of a Reynolds-number-independent city.
 
+Beside them, the targets' own noise (samples of shard schema v2 carry the standard error of
+every cell's time average):
+
+``noise_floor``     ``||se|| / ||target||`` over the fluid: the error a perfect model (the exact
+                    mean flow) would show against these noisy targets;
+``model_vs_mean``   ``sqrt(max(nl2^2 - floor^2, 0))`` per sample: the model's error against the
+                    mean flow itself, estimated by removing the targets' noise (exact in
+                    expectation when the model's error and the sampling noise are independent).
+
+Schema-v1 samples (dataset-v2) have no errors: both are NaN there, and eval.md says so. The
+checkpoint plays no part in them: one trained with or without sampling errors is evaluated alike.
+
 Writes ``eval.json`` (summary), ``eval.md`` (a table for the model card),
 ``per_sample.csv`` and ``prediction.png`` (target / prediction / error of one sample).
 """
@@ -26,7 +38,7 @@ import numpy as np
 import torch
 from omegaconf import DictConfig
 
-from windplan.data.dataset import read_model_frame
+from windplan.data.dataset import read_model_frame, read_model_frame_sample
 from windplan.data.transforms import fit_grid, unfit_grid
 from windplan.errors import plain, plural
 from windplan.model.inference import Surrogate, load_surrogate
@@ -36,6 +48,8 @@ from windplan.tasks.cli import TaskError
 log = logging.getLogger(__name__)
 
 BASELINES: tuple[str, ...] = ("zero", "train_mean", "scaled_mean")
+#: Rows about the targets' sampling noise (see the module docstring).
+NOISE_ROWS: tuple[str, ...] = ("noise_floor", "model_vs_mean")
 
 
 def _speed_powers(n_channels: int, channels: list[str]) -> np.ndarray:
@@ -88,7 +102,8 @@ def evaluate(surrogate: Surrogate, datamodule: Any, split: str = "test", figure_
     power = _speed_powers(len(channels), channels)
     rows: list[dict[str, Any]] = []
     for i, ref in enumerate(refs):
-        sdf, target, fluid = read_model_frame(ref)
+        sample = read_model_frame_sample(ref, stderr=True)
+        sdf, target, fluid = sample.sdf, sample.fields, sample.fluid
         pred = surrogate.predict_model_frame(sdf, ref.speed) * fluid
         candidates = {"model": pred, "zero": np.zeros_like(target),
                       "train_mean": unfit_grid(mean, ref.grid) * fluid,
@@ -96,6 +111,14 @@ def evaluate(surrogate: Surrogate, datamodule: Any, split: str = "test", figure_
         for name, p in candidates.items():
             rows.append({"sample": ref.label, "family": ref.family, "speed": ref.speed, "predictor": name,
                          **_nl2_row(p.astype(np.float32), target, fluid, channels)})
+        model_row = rows[-len(candidates)]
+        if sample.stderr is None:
+            floor = {k: float("nan") for k in model_row if k.startswith("nl2")}
+        else:  # ||target - (target + se)|| / ||target|| = ||se|| / ||target||
+            floor = _nl2_row((target + sample.stderr * fluid).astype(np.float32), target, fluid, channels)
+        rows.append({**model_row, "predictor": "noise_floor", **floor})
+        rows.append({**model_row, "predictor": "model_vs_mean",
+                     **{k: float(np.sqrt(max(model_row[k] ** 2 - v ** 2, 0.0))) for k, v in floor.items()}})
         if out_dir is not None and i == figure_sample:
             from windplan.model.figures import prediction_figure
 
@@ -110,12 +133,13 @@ def evaluate(surrogate: Surrogate, datamodule: Any, split: str = "test", figure_
         return {k: (float(np.nanmean(vals[:, j])) if np.isfinite(vals[:, j]).any() else float("nan"))
                 for j, k in enumerate(keys)}
 
-    summary: dict[str, Any] = {"split": split, "n_samples": len(refs)}
-    for name in ("model", *BASELINES):
+    summary: dict[str, Any] = {"split": split, "n_samples": len(refs),
+                               "n_with_errors": sum(r.has_stderr for r in refs)}
+    for name in ("model", *BASELINES, *NOISE_ROWS):
         summary[name] = means(name)
     # per geometry family: where a model generalises and where not
     summary["families"] = {fam: {"n_samples": sum(r.family == fam for r in refs), "model": means("model", fam),
-                                 "scaled_mean": means("scaled_mean", fam)}
+                                 "scaled_mean": means("scaled_mean", fam), "noise_floor": means("noise_floor", fam)}
                            for fam in sorted({r.family for r in refs})}
     if out_dir is not None:
         (out_dir / "eval.json").write_text(json.dumps(summary, indent=2))
@@ -127,11 +151,20 @@ def evaluate(surrogate: Surrogate, datamodule: Any, split: str = "test", figure_
                   f"(fluid cells, physical units)."), "", "| predictor | " + " | ".join(keys) + " |",
                  "|---|" + "---|" * len(keys)]
         lines += [f"| {name} | " + " | ".join(f"{summary[name][k]:.4f}" for k in keys) + " |"
-                  for name in ("model", *BASELINES)]
-        lines += ["", "Per geometry family (model / speed-scaled mean baseline, overall nl2):", "",
-                  "| family | samples | " + " | ".join(keys) + " | baseline nl2 |", "|---|---|" + "---|" * (len(keys) + 1)]
+                  for name in ("model", *BASELINES, *NOISE_ROWS)]
+        with_errors = summary["n_with_errors"]
+        lines += ["", "noise_floor: the error of the exact mean flow against these targets (their sampling error); "
+                      "model_vs_mean: the model's error against the mean flow, the targets' noise removed. "
+                      + (f"Only {with_errors} of {len(refs)} samples carry sampling errors; the rest (shard schema v1) "
+                         f"are left out of both." if 0 < with_errors < len(refs) else
+                         "No sample carries sampling errors (shard schema v1): both are unknown (nan)."
+                         if with_errors == 0 else "")]
+        lines += ["", "Per geometry family (model / speed-scaled mean baseline / noise floor, overall nl2):", "",
+                  "| family | samples | " + " | ".join(keys) + " | baseline nl2 | noise floor nl2 |",
+                  "|---|---|" + "---|" * (len(keys) + 2)]
         lines += [f"| {fam} | {v['n_samples']} | " + " | ".join(f"{v['model'][k]:.4f}" for k in keys)
-                  + f" | {v['scaled_mean']['nl2']:.4f} |" for fam, v in summary["families"].items()]
+                  + f" | {v['scaled_mean']['nl2']:.4f} | {v['noise_floor']['nl2']:.4f} |"
+                  for fam, v in summary["families"].items()]
         (out_dir / "eval.md").write_text("\n".join(lines) + "\n")
     return summary
 
@@ -170,5 +203,5 @@ def run(cfg: DictConfig) -> dict[str, Any]:
 def _evaluate_split(surrogate: Surrogate, datamodule: Any, cfg: DictConfig, split: str, out: Path) -> dict[str, Any]:
     summary = evaluate(surrogate, datamodule, split=split, figure_sample=cfg.eval.sample,
                        baseline_samples=cfg.eval.baseline_samples, out_dir=out)
-    log.info("%s split: %s", split, {name: round(summary[name]["nl2"], 4) for name in ("model", *BASELINES)})
+    log.info("%s split: %s", split, {name: round(summary[name]["nl2"], 4) for name in ("model", *BASELINES, *NOISE_ROWS)})
     return summary

@@ -1,8 +1,10 @@
 """``python train.py``: train the FiLM U-Net surrogate, or evaluate a checkpoint (``mode=eval``).
 
 Every object comes from the config with ``_target_``; the only wiring done here is what
-depends on another object: the data's grid multiple follows the network depth, and the
-model's normalisation statistics and grid spacing come from the training split.
+depends on another object: the data's grid multiple follows the network depth, the data
+serves sampling errors when the model's loss uses them, and the model's normalisation
+statistics and grid spacing come from the training split. ``threads`` sets torch's
+intra-op threads before anything runs.
 """
 
 from __future__ import annotations
@@ -43,6 +45,22 @@ def write_synthetic(cfg: DictConfig) -> None:
     log.info("wrote %d synthetic shards to %s", len(paths), out)
 
 
+def set_threads(threads: Any) -> None:
+    """``torch.set_num_threads(threads)`` (None: leave torch's choice), refusing anything but a count >= 1."""
+    if threads is None:
+        return
+    import torch
+
+    if isinstance(threads, bool) or not isinstance(threads, int) or threads < 1:
+        raise TaskError(f"threads must be a whole number >= 1 (or null for torch's choice), got threads={threads!r}")
+    torch.set_num_threads(threads)
+
+
+def noise_aware(model_cfg: DictConfig) -> bool:
+    """Whether the model config's loss uses the targets' sampling errors (``noise``, ``unconverged_k``)."""
+    return model_cfg.get("noise", "none") != "none" or model_cfg.get("unconverged_k", "keep") != "keep"
+
+
 def run(cfg: DictConfig) -> dict[str, Any]:
     """Train (``mode=train``) or evaluate (``mode=eval``) the surrogate described by ``cfg``.
 
@@ -60,6 +78,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     """
     import lightning as L
 
+    set_threads(cfg.get("threads"))
     if cfg.mode == "eval":
         from windplan.tasks.evaluate import run as run_eval
 
@@ -76,7 +95,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     if cfg.get("synthetic"):
         write_synthetic(cfg)
     multiple = 2 ** (int(cfg.model.depth) - 1)
-    datamodule = hydra.utils.instantiate(cfg.data, multiple=multiple)
+    datamodule = hydra.utils.instantiate(cfg.data, multiple=multiple, stderr=noise_aware(cfg.model))
     datamodule.setup("fit")
     model = hydra.utils.instantiate(cfg.model, stats=datamodule.stats.as_dict(), dx=datamodule.dx)
     callbacks = _instantiate_all(cfg.get("callbacks"))
