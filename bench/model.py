@@ -4,6 +4,7 @@
     python bench/model.py                  # everything
     python bench/model.py --threads 1 --repeats 5
     python bench/model.py --only-city      # the city model against the CFD it replaces (below)
+    python bench/model.py --only-city --city-cfd flow.h5   # ... judged against a plan-size CFD run too
 
 Cases (batch 1, fp32, CPU): a training step (forward, masked loss, backward, AdamW) at
 64 x 64 x 24; inference through :meth:`Surrogate.predict_model_frame` (padding included) at
@@ -27,6 +28,12 @@ steps. The CFD's wall time is **projected** to the dataset schedule (4 flow-thro
 over the last 2 every 0.02: ``'schedule.flow_throughs=[4,2,0.02]'``) as set-up + total steps x
 step time + samples x the extra cost of a sampled step; stability checks are left out (small).
 Only the CFD is scaled; the surrogate's time is measured whole.
+
+With ``--city-cfd`` (a plan-size CFD shard, schema v1 or v2, world frame, e.g. from ``python simulate.py
+scenario=helsinki ...``) the city case takes that file's scene, speed and wind instead, projects the CFD to
+the steps the file's schedule records (a converged run: the steps it took), and judges the surrogate's
+prediction against the file's fields as ``bench/city_tile.py`` does (normalised L2 overall and per channel,
+the file's noise floor, the open-upstream speed against the log law, the stride peak), in this process.
 """
 
 from __future__ import annotations
@@ -86,8 +93,10 @@ def city_tile() -> Any:
                      shape=GRIDS["city"], clip=True)
 
 
-def run_city(checkpoint: str, repeats: int, cfd_steps: int, cfd_threads: int) -> dict[str, Any]:
+def run_city(checkpoint: str, repeats: int, cfd_steps: int, cfd_threads: int, cfd_file: str | None = None) -> dict[str, Any]:
     """The city surrogate's predict and the lbmpy CFD on the same tile and wind, in this process (see the docstring)."""
+    import json as json_
+
     import numpy as np
     import torch
 
@@ -98,6 +107,15 @@ def run_city(checkpoint: str, repeats: int, cfd_steps: int, cfd_threads: int) ->
 
     scene = city_tile()
     speed, wind_from = 5.0, 225.0
+    sample = None
+    if cfd_file:
+        from windplan.cfd.shards import iter_samples
+        from windplan.geometry import Scene
+
+        sample = next(iter_samples(cfd_file))
+        a = sample.attrs
+        scene = Scene(sample.occupancy, dx=float(a["dx"]), origin=tuple(a["origin"]), name=sample.sample_id)
+        speed, wind_from = float(a["speed"]), float(a["wind_from_deg"])
     out: dict[str, Any] = {"preset": "city", "kind": "city", "grid": "x".join(map(str, scene.shape)),
                            "threads": torch.get_num_threads(), "cfd_threads": cfd_threads}
     if Path(checkpoint).is_file():
@@ -108,8 +126,22 @@ def run_city(checkpoint: str, repeats: int, cfd_steps: int, cfd_threads: int) ->
         surrogate = Surrogate(FilmUNet(**PRESETS["cpu_small"]), _stats(scene.dx, scene.shape[2]), dx=scene.dx)
         out["model"] = "cpu_small, untrained stand-in (no city checkpoint)"
     out["params"] = count_parameters(surrogate.net)
+    out["window"] = list(surrogate.window) if surrogate.window else None
     out["seconds"], out["all"] = _median_time(lambda: surrogate.predict(scene, speed, wind_from), repeats)
     out["peak_rss_gb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e6  # before the CFD allocates
+    if sample is not None:
+        import city_tile as judge  # bench/city_tile.py, beside this file
+
+        from windplan.geometry.rotation import to_model_frame
+
+        pred = surrogate.predict(scene, speed, wind_from)
+        out["cfd_file"] = str(cfd_file)
+        out["errors"] = judge.errors(pred, sample.fields, sample.occupancy, surrogate.channels, wind_from)
+        out["noise_floor"] = (judge.errors(sample.fields + sample.stderr * ~sample.occupancy, sample.fields,
+                                           sample.occupancy, surrogate.channels, wind_from)
+                              if sample.stderr is not None else None)
+        out["open"] = judge.open_terrain(pred, sample.fields, to_model_frame(scene, wind_from), wind_from, speed, 0.5,
+                                         10.0, 14.0, 100.0, surrogate.net.multiple)
 
     inflow = Inflow(speed, wind_from, z0=0.5, z_ref=10.0)  # the city scenarios' inflow
     solver = LbmpySolver(threads=cfd_threads)
@@ -121,14 +153,23 @@ def run_city(checkpoint: str, repeats: int, cfd_steps: int, cfd_threads: int) ->
     step_s, _ = _median_time(lambda: sim.run(cfd_steps), max(1, repeats))
     step_s /= cfd_steps
     sampled_s, _ = _median_time(lambda: sim.run(1, sample=True), 5)
-    # As simulate.py makes the schedule: flow-throughs of the world domain's length.
+    # As simulate.py makes the schedule: flow-throughs of the world domain's length; or the file's own.
     units = inflow.lattice_units(scene.dx, scene.extent[2])
     schedule = Schedule.from_flow_throughs(4, 2, 0.02, flow_through_steps(scene.extent[0], speed, units))
+    total, n_samples = schedule.total_steps, schedule.n_samples
+    out["cfd_schedule"] = "the dataset schedule [4, 2, 0.02] flow-throughs"
+    if sample is not None:
+        recorded = sample.attrs.get("schedule") or "{}"
+        recorded = json_.loads(recorded) if isinstance(recorded, str) else recorded
+        total = int(recorded.get("total_steps") or total)
+        n_samples = int(recorded.get("n_samples") or n_samples)
+        out["cfd_schedule"] = f"the file's schedule ({'converged' if sample.attrs.get('converged') == 1 else 'as run'})"
+        out["cfd_file_wall_s"] = float(sample.attrs.get("wall_time_s", float("nan")))
     cells = float(np.prod(scene.shape))
-    cfd_s = setup + schedule.total_steps * step_s + schedule.n_samples * max(sampled_s - step_s, 0.0)
+    cfd_s = setup + total * step_s + n_samples * max(sampled_s - step_s, 0.0)
     out |= {"cfd_setup_s": setup, "cfd_step_s": step_s, "cfd_mlups": cells / step_s / 1e6,
-            "cfd_sample_extra_s": max(sampled_s - step_s, 0.0), "cfd_schedule_steps": schedule.total_steps,
-            "cfd_samples": schedule.n_samples, "cfd_projected_s": cfd_s, "speedup": cfd_s / out["seconds"]}
+            "cfd_sample_extra_s": max(sampled_s - step_s, 0.0), "cfd_schedule_steps": total,
+            "cfd_samples": n_samples, "cfd_projected_s": cfd_s, "speedup": cfd_s / out["seconds"]}
     return out
 
 
@@ -186,6 +227,8 @@ def run_case(preset: str, kind: str, grid_name: str, repeats: int) -> dict[str, 
 def _city(args: argparse.Namespace) -> dict[str, Any]:
     cmd = [sys.executable, __file__, "--case=city", "--repeats", str(args.repeats), "--city-checkpoint",
            args.city_checkpoint, "--cfd-steps", str(args.cfd_steps), "--cfd-threads", str(args.cfd_threads)]
+    if args.city_cfd:
+        cmd += ["--city-cfd", args.city_cfd]
     if args.threads:
         cmd += ["--threads", str(args.threads)]
     proc = subprocess.run(cmd, capture_output=True, text=True, check=True)
@@ -201,6 +244,7 @@ def main() -> None:
     parser.add_argument("--city-checkpoint", default=str(CITY_CHECKPOINT))
     parser.add_argument("--cfd-steps", type=int, default=200, help="lbmpy steps per timed block in the city case")
     parser.add_argument("--cfd-threads", type=int, default=1, help="lbmpy threads in the city case")
+    parser.add_argument("--city-cfd", default=None, help="a plan-size CFD shard to judge the city model against")
     parser.add_argument("--case", help=argparse.SUPPRESS)  # preset:kind:grid, run by the parent process
     args = parser.parse_args()
     if args.threads:
@@ -208,7 +252,7 @@ def main() -> None:
 
         torch.set_num_threads(args.threads)
     if args.case == "city":
-        print(json.dumps(run_city(args.city_checkpoint, args.repeats, args.cfd_steps, args.cfd_threads)))
+        print(json.dumps(run_city(args.city_checkpoint, args.repeats, args.cfd_steps, args.cfd_threads, args.city_cfd)))
         return
     if args.case:
         print(json.dumps(run_case(*args.case.split(":"), repeats=args.repeats)))
@@ -245,16 +289,25 @@ def main() -> None:
     print("|---|---|---|---|---|---|")
     for r in results:
         if r["kind"] != "baseline":
-            print(f"| {r['preset']} | {r['kind']} | {r['grid']} | {r['seconds']:.3f} | {r['seconds'] / base[r['grid']]:.0f} "
+            ratio = f"{r['seconds'] / base[r['grid']]:.0f}" if r["grid"] in base else "n/a (no baseline at this grid)"
+            print(f"| {r['preset']} | {r['kind']} | {r['grid']} | {r['seconds']:.3f} | {ratio} "
                   f"| {r['peak_rss_gb']:.2f} |")
     print(f"\ncity model ({city['model']}, {city['params'] / 1e6:.2f} M params) at {city['grid']}, "
           f"{city['threads']} torch threads: predict {city['seconds']:.2f} s (runs {[round(t, 2) for t in city['all']]})")
     print(f"lbmpy on the same tile and wind, {city['cfd_threads']} thread(s): set-up {city['cfd_setup_s']:.1f} s, "
           f"{city['cfd_step_s'] * 1e3:.1f} ms per step ({city['cfd_mlups']:.1f} MLUPS), +{city['cfd_sample_extra_s'] * 1e3:.1f} "
-          f"ms per sampled step; the dataset schedule's {city['cfd_schedule_steps']} steps and {city['cfd_samples']} "
-          f"samples project to {city['cfd_projected_s']:.0f} s")
-    print(f"goal: surrogate >= 100x faster than that CFD: {city['speedup']:.0f}x "
-          f"({'met' if city['speedup'] >= 100 else 'NOT met'})")
+          f"ms per sampled step; {city['cfd_schedule']}: {city['cfd_schedule_steps']} steps and {city['cfd_samples']} "
+          f"samples project to {city['cfd_projected_s']:.0f} s" + (f" (the file records {city['cfd_file_wall_s']:.0f} s)"
+                                                                   if "cfd_file_wall_s" in city else ""))
+    if "errors" in city:
+        e, f, o = city["errors"], city["noise_floor"] or {}, city["open"]
+        print(f"against {city['cfd_file']}: nl2 {100 * e['nl2']:.1f} % (u {100 * e['nl2_u']:.1f}, v {100 * e['nl2_v']:.1f}, "
+              f"w {100 * e['nl2_w']:.1f}, k {100 * e['nl2_k']:.1f} %); the file's noise floor "
+              + (f"{100 * f['nl2']:.1f} % (k {100 * f['nl2_k']:.1f} %)" if f else "unknown (schema v1)")
+              + f"; open upstream u {100 * o['surrogate_u_open']:+.1f} % off the log law (the CFD {100 * o['cfd_u_open']:+.1f} %),"
+              f" stride peak {o['surrogate_peak']:.2f} (the CFD {o['cfd_peak']:.2f})")
+    print(f"goal: surrogate >= 1000x faster than that CFD: {city['speedup']:.0f}x "
+          f"({'met' if city['speedup'] >= 1000 else 'NOT met'})")
     if args.only_city:
         return
     for grid, kind in (("64x64x24", "train"), ("64x64x24", "infer"), ("256x256x80", "infer")):

@@ -115,10 +115,13 @@ class NormStats:
         The training grid ``(X, Y, Z)`` the network saw (samples fitted to it), or None (older
         checkpoints): inference over larger grids slides a window of this size.
     sdf_max
-        Per height level ``k`` of the training grid, the largest signed distance [m] in any training
-        sample at that height, or None (older checkpoints): inference clips its inputs to it.
+        Per height level ``k`` of the training grid, the ``sdf_quantile`` quantile of the signed distance
+        [m] over the training cells at that height, or None (older checkpoints): inference clips its
+        inputs to it (:func:`windplan.model.schema.sdf_limits`).
     sdf_min
         The most negative signed distance [m] (deepest inside a building) in training, or None.
+    sdf_quantile
+        Which quantile ``sdf_max`` is (1: the largest value seen).
     """
 
     mean: list[float]
@@ -134,6 +137,7 @@ class NormStats:
     grid: list[int] | None = None
     sdf_max: list[float] | None = None
     sdf_min: float | None = None
+    sdf_quantile: float | None = None
 
     def __post_init__(self) -> None:
         if self.k_transform not in K_TRANSFORMS:
@@ -154,7 +158,8 @@ class NormStats:
                       channels=[str(c) for c in values["channels"]],
                       k_transform=str(values.get("k_transform", "linear")),  # older checkpoints: linear
                       grid=_optional(values.get("grid"), int), sdf_max=_optional(values.get("sdf_max"), float),
-                      sdf_min=None if values.get("sdf_min") is None else float(values["sdf_min"]))
+                      sdf_min=None if values.get("sdf_min") is None else float(values["sdf_min"]),
+                      sdf_quantile=None if values.get("sdf_quantile") is None else float(values["sdf_quantile"]))
         except (KeyError, TypeError, ValueError) as exc:
             raise DataError(f"normalisation statistics are incomplete or malformed: {exc!r}") from None
         if len(out.mean) != len(out.channels) or len(out.std) != len(out.channels):
@@ -169,16 +174,53 @@ def _optional(values: Any, kind: type) -> list[Any] | None:
     return None if values is None else [kind(v) for v in values]
 
 
+#: The quantile of the training signed distance per height level that inference clips to (``NormStats.sdf_max``):
+#: on the city plan tile the shipped city model's open-terrain error at 14 m fell from -5.4 % (clipped at the
+#: largest training value) to -2.4 % at this quantile, and on an empty tile its error against the CFD from
+#: 9.3 % to 6.5 % (docs/surrogate.md); 1 % of the training cells lie beyond it, all far from any building.
+SDF_QUANTILE = 0.99
+
+
+class SdfRange:
+    """The signed distance's range over model-frame samples, accumulated one sample at a time: per height level
+    a quantile (from every other cell along x and y) and the minimum over every cell."""
+
+    def __init__(self, quantile: float = SDF_QUANTILE) -> None:
+        if not 0.0 < float(quantile) <= 1.0:
+            raise DataError(f"the signed-distance quantile must be in (0, 1], got {quantile!r}")
+        self.quantile = float(quantile)
+        self._levels: list[list[np.ndarray]] = []
+        self._top = np.full(0, -np.inf)
+        self.minimum = np.inf
+
+    def add(self, sdf: np.ndarray) -> None:
+        """One ``(nx, ny, nz)`` signed distance [m]."""
+        while len(self._levels) < sdf.shape[2]:
+            self._levels.append([])
+            self._top = np.append(self._top, -np.inf)
+        for k in range(sdf.shape[2]):
+            self._levels[k].append(np.asarray(sdf[::2, ::2, k], dtype=np.float32).ravel())
+        self._top[: sdf.shape[2]] = np.maximum(self._top[: sdf.shape[2]], sdf.max(axis=(0, 1)))
+        self.minimum = min(self.minimum, float(sdf.min()))
+
+    def levels(self) -> list[float]:
+        """The quantile per height level [m] (the exact maximum for a quantile of 1)."""
+        if self.quantile >= 1.0:
+            return [float(v) for v in self._top]
+        return [float(np.quantile(np.concatenate(v), self.quantile)) for v in self._levels]
+
+
 def compute_stats(samples: Iterable[tuple[np.ndarray, np.ndarray, np.ndarray, float]], dx: float,
-                  k_transform: str = "linear", grid: Sequence[int] | None = None) -> NormStats:
+                  k_transform: str = "linear", grid: Sequence[int] | None = None,
+                  sdf_quantile: float = SDF_QUANTILE) -> NormStats:
     """Statistics of model-frame samples ``(sdf, fields, fluid, speed)``, accumulated in float64.
 
     ``sdf`` and ``fluid`` are ``(nx, ny, nz)``, ``fields`` ``(4, nx, ny, nz)``, ``speed`` [m/s].
     Targets are divided by :func:`speed_scale_factors` first (and k transformed by
     ``k_transform``). A channel that is constant over the fluid cells (e.g. all speeds 0)
     gets std 1, so that normalising never divides by zero. ``grid`` (the training grid) is
-    recorded as it is; the range of the signed distance (its maximum per height level, its
-    minimum) is taken over every cell of the samples.
+    recorded as it is; the range of the signed distance (its ``sdf_quantile`` quantile per height
+    level, its minimum) is taken over the cells of the samples (:class:`SdfRange`).
     """
     if k_transform not in K_TRANSFORMS:
         raise DataError(f"unknown k transform {k_transform!r}; choose one of {K_TRANSFORMS}")
@@ -190,14 +232,9 @@ def compute_stats(samples: Iterable[tuple[np.ndarray, np.ndarray, np.ndarray, fl
     sdf1 = sdf2 = 0.0
     speeds: list[float] = []
     height = 0.0
-    sdf_max = np.full(0, -np.inf)
-    sdf_min = np.inf
+    sdf_range = SdfRange(sdf_quantile)
     for sdf, fields, fluid, speed in samples:
-        level_max = sdf.max(axis=(0, 1)).astype(np.float64)
-        if len(level_max) > len(sdf_max):
-            sdf_max = np.concatenate([sdf_max, np.full(len(level_max) - len(sdf_max), -np.inf)])
-        sdf_max[: len(level_max)] = np.maximum(sdf_max[: len(level_max)], level_max)
-        sdf_min = min(sdf_min, float(sdf.min()))
+        sdf_range.add(sdf)
         vals = fields[:, fluid].astype(np.float64) / speed_scale_factors(speed)[0][:, None]
         if k_transform == "sqrt":
             vals[k_index] = np.sqrt(np.maximum(vals[k_index], 0.0))
@@ -222,5 +259,5 @@ def compute_stats(samples: Iterable[tuple[np.ndarray, np.ndarray, np.ndarray, fl
                      sdf_scale=sdf_std if sdf_std > 1e-6 else float(dx), height_scale=float(height),
                      speed_scale=speed_max if speed_max > 0 else 1.0, speed_min=min(speeds),
                      speed_max=speed_max, n_samples=n, k_transform=k_transform,
-                     grid=None if grid is None else [int(g) for g in grid], sdf_max=[float(v) for v in sdf_max],
-                     sdf_min=sdf_min)
+                     grid=None if grid is None else [int(g) for g in grid], sdf_max=sdf_range.levels(),
+                     sdf_min=sdf_range.minimum, sdf_quantile=sdf_range.quantile)

@@ -79,6 +79,7 @@ def write_synthetic_dataset(
     seed: int = 0,
     samples_per_shard: int = 2,
     noise: float = 0.0,
+    unconverged_every: int = 0,
 ) -> list[Path]:
     """Write ``n_geometries`` x ``len(speeds)`` synthetic samples as shards in ``directory``.
 
@@ -86,10 +87,13 @@ def write_synthetic_dataset(
     ``geometry_id`` is ``geom-<g>``. Returns the shard paths.
 
     ``noise`` 0 writes the fields as exact (zero standard errors). Above 0 the fields are those of a
-    time average of finite length: each cell's standard error is ``noise * (|f| + 0.1 * rms(f))`` per
-    channel (largest where the flow is strongest or k peaks), the written fields carry one draw of it
-    (k kept >= 0), and ``sampling_error`` and ``converged = 1`` say so. The same ``seed`` gives the same
-    geometries and noise-free fields whatever ``noise`` is.
+    time average of finite length, with errors where a real one has them, in the turbulence: the
+    standard error of u, v and w is ``noise * sqrt(2 k / 3)`` (the fluctuation's rms times ``noise``, the
+    inverse square root of the independent samples averaged) and that of k is ``2 * noise * k`` (a
+    variance converges more slowly than a mean). The written fields carry one draw of these errors
+    (k kept >= 0), and ``sampling_error`` and ``converged = 1`` say so. With ``unconverged_every = n``,
+    every n-th sample averaged too briefly: 4 times the errors, flagged ``converged = 0``. The same
+    ``seed`` gives the same geometries and noise-free fields whatever ``noise`` is.
     """
     rng = np.random.default_rng(seed)
     noise_rng = np.random.default_rng([seed, 1])
@@ -107,15 +111,17 @@ def write_synthetic_dataset(
             stderr = np.zeros_like(fields)
             if noise > 0:
                 fluid = ~occ
-                rms = np.sqrt(np.mean(np.square(fields[:, fluid]), axis=1))
-                stderr = (noise * (np.abs(fields) + 0.1 * rms[:, None, None, None])).astype(np.float32)
+                short = unconverged_every > 0 and len(samples) % unconverged_every == unconverged_every - 1
+                level = noise * (4.0 if short else 1.0)
+                sigma = np.sqrt(2.0 * np.maximum(fields[3], 0.0) / 3.0)
+                stderr = np.stack([level * sigma] * 3 + [2.0 * level * fields[3]]).astype(np.float32)
                 stderr[:, occ] = 0.0
                 fields = (fields + stderr * noise_rng.standard_normal(fields.shape)).astype(np.float32)
                 fields[:, occ] = 0.0
                 fields[3] = np.maximum(fields[3], 0.0)
                 rel = np.linalg.norm(stderr[:, fluid], axis=1) / np.maximum(np.linalg.norm(fields[:, fluid], axis=1), 1e-12)
-                errors = dict(errors, sampling_error=[float(v) for v in rel], converged=1,
-                              averaging={"mode": "synthetic", "noise": noise})
+                errors = dict(errors, sampling_error=[float(v) for v in rel], converged=0 if short else 1,
+                              averaging={"mode": "synthetic", "noise": level})
             attrs = sample_attrs(speed=float(speed), wind_from_deg=wfrom, dx=dx, grid=list(grid),
                                  origin=[0.0, 0.0, 0.0], geometry_source={"kind": "synthetic", "seed": seed},
                                  geometry_id=f"geom-{g}", engine="synthetic", engine_version="0",

@@ -35,7 +35,7 @@ from windplan.files import atomic_path
 from windplan.geometry.rotation import fields_to_world, to_model_frame
 from windplan.geometry.scene import Scene
 from windplan.model.film_unet import FilmUNet
-from windplan.model.schema import CHECKPOINT_FORMAT, CHECKPOINT_KEY, normalise_inputs
+from windplan.model.schema import CHECKPOINT_FORMAT, CHECKPOINT_KEY, normalise_inputs, sdf_limits
 
 log = logging.getLogger(__name__)
 
@@ -61,15 +61,51 @@ class Surrogate:
     channels_last
         Run in the ``channels_last_3d`` memory layout: about twice as fast on this CPU at
         256 x 256 x 80 (oneDNN convolutions skip their layout reorders; see bench/model.py).
+    window
+        ``"auto"``: grids larger than the training grid (``stats.grid``) are predicted window by
+        window (:func:`sliding_windows`), each of the training size, so that the network sees inputs
+        of the size, and GroupNorm statistics of the kind, it was trained on; None: always the whole
+        grid at once (as checkpoints without ``stats.grid`` are used); or a window ``(X, Y, Z)`` in
+        cells (multiples of the network's :attr:`~FilmUNet.multiple`).
+    overlap
+        Fraction of a window shared with its neighbour along x and y, in [0, 1).
+    blend
+        Weights of overlapping windows (:data:`BLENDS`): ``gaussian`` (MONAI's importance map, sigma
+        1/8 of the window) or ``triangle`` (linear from each window's centre to its edges).
+
+    Inputs are kept inside the training range: the signed distance is clipped per height to the
+    largest value training saw there (``stats.sdf_max``) and below at ``stats.sdf_min``, where the
+    checkpoint records them.
     """
 
     def __init__(self, net: FilmUNet, stats: NormStats, dx: float, channels: Sequence[str] = FIELD_CHANNELS,
-                 channels_last: bool = True) -> None:
+                 channels_last: bool = True, window: str | Sequence[int] | None = "auto", overlap: float = 0.5,
+                 blend: str = "gaussian") -> None:
         self.memory_format = torch.channels_last_3d if channels_last else torch.contiguous_format
         self.net = net.eval().to(memory_format=self.memory_format)
         self.stats = stats
         self.dx = float(dx)
         self.channels = list(channels)
+        if not 0.0 <= float(overlap) < 1.0:
+            raise SurrogateError(f"window overlap must be in [0, 1), got {overlap!r}")
+        if blend not in BLENDS:
+            raise SurrogateError(f"unknown window blend {blend!r}; choose one of {BLENDS}")
+        if window == "auto":
+            window = None if stats.grid is None else tuple(stats.grid)
+        elif window is not None:
+            window = tuple(int(n) for n in window)
+            if len(window) != 3 or any(n <= 0 or n % net.multiple for n in window):
+                raise SurrogateError(f"window {list(window)} must be three positive multiples of {net.multiple} "
+                                     f"(2^(depth-1) of the network)")
+        self.window: tuple[int, int, int] | None = window  # type: ignore[assignment]
+        self.overlap, self.blend = float(overlap), str(blend)
+
+    def with_inference(self, **options: Any) -> Surrogate:
+        """The same network and statistics with other inference options (``window``, ``overlap``, ``blend``,
+        ``channels_last``); unnamed ones are kept."""
+        kept = {"window": self.window, "overlap": self.overlap, "blend": self.blend,
+                "channels_last": self.memory_format == torch.channels_last_3d}
+        return Surrogate(self.net, self.stats, self.dx, self.channels, **{**kept, **options})
 
     @property
     def device(self) -> torch.device:
@@ -96,7 +132,28 @@ class Surrogate:
         return path
 
     # --- prediction ----------------------------------------------------------------------
+    def clip_inputs(self, sdf: np.ndarray) -> np.ndarray:
+        """``sdf`` ``(nx, ny, nz)`` [m] clipped to the training range (:func:`~windplan.model.schema.sdf_limits`;
+        unchanged where the checkpoint does not record it); :func:`normalise_inputs` clips the same way, this
+        copy lets identical windows of open terrain be found before the network runs."""
+        out = np.asarray(sdf, dtype=np.float32)
+        top, bottom = sdf_limits(self.stats, out.shape[2])
+        if top is not None:
+            out = np.minimum(out, top[None, None, :])
+        if bottom is not None:
+            out = np.maximum(out, np.float32(bottom))
+        return out
+
     @torch.inference_mode()
+    def _network(self, sdf: np.ndarray, speed: float) -> np.ndarray:
+        """Physical fields ``(C, *grid)`` of a batch ``(B, *grid)`` of network-ready signed distances (padded
+        to the multiple) -> ``(B, C, *grid)``."""
+        x = torch.from_numpy(np.ascontiguousarray(sdf[:, None])).to(self.device)
+        s = torch.full((x.shape[0],), float(speed), device=self.device)
+        x = normalise_inputs(x, self.dx, self.stats).contiguous(memory_format=self.memory_format)
+        pred_n = self.net(x, s / self.stats.speed_scale)
+        return targets_to_fields(pred_n.float(), s, self.stats).cpu().numpy()
+
     def predict_model_frame(self, sdf: np.ndarray, speed: float) -> np.ndarray:
         """Fields ``(C, nx, ny, nz)`` [physical units, model frame] for a model-frame signed distance.
 
@@ -108,18 +165,22 @@ class Surrogate:
         speed
             Incident speed [m/s].
 
-        The grid is padded to the network's multiple (signed distance with its largest
-        value, "far") and the prediction cropped back; solid cells are not zeroed here.
+        The signed distance is clipped to the training range (:meth:`clip_inputs`) and the grid padded
+        to the network's multiple (with its largest value, "far") and the prediction cropped back; a
+        grid larger than :attr:`window` goes through the network window by window
+        (:func:`sliding_windows`). Solid cells are not zeroed here.
         """
         sdf = np.asarray(sdf, dtype=np.float32)
         if sdf.ndim != 3:
             raise SurrogateError(f"sdf must be (nx, ny, nz), got shape {sdf.shape}")
+        sdf = self.clip_inputs(sdf)
         grid = padded_shape(sdf.shape, self.net.multiple)
-        x = torch.from_numpy(fit_grid(sdf[None], grid, float(sdf.max())))[None].to(self.device)
-        s = torch.tensor([float(speed)], device=self.device)
-        x = normalise_inputs(x, self.dx, self.stats).contiguous(memory_format=self.memory_format)
-        pred_n = self.net(x, s / self.stats.speed_scale)
-        pred = targets_to_fields(pred_n.float(), s, self.stats)[0].cpu().numpy()
+        x = fit_grid(sdf[None], grid, float(sdf.max()))[0]
+        if self.window is None or all(g <= w for g, w in zip(grid, self.window)):
+            return unfit_grid(self._network(x[None], speed)[0], sdf.shape)
+        window = tuple(min(g, w) for g, w in zip(grid, self.window))
+        pred = sliding_windows(x, window, lambda batch: self._network(batch, speed), overlap=self.overlap,
+                               blend=self.blend)
         return unfit_grid(pred, sdf.shape)
 
     def predict(self, scene: Scene, speed: float, wind_from_deg: float) -> np.ndarray:
@@ -163,6 +224,71 @@ class Surrogate:
             k = self.channels.index("k")
             world[k] = np.maximum(world[k], 0.0)
         return world
+
+
+#: Blending weights of overlapping windows (see :func:`window_weights`).
+BLENDS: tuple[str, ...] = ("gaussian", "triangle")
+
+
+def window_starts(n: int, w: int, overlap: float) -> list[int]:
+    """Start cells of windows of ``w`` cells covering ``n`` cells, neighbours sharing about ``overlap`` of a
+    window; the last window ends at ``n`` (one window if ``w >= n``)."""
+    if w >= n:
+        return [0]
+    step = max(1, round(w * (1.0 - overlap)))
+    starts = list(range(0, n - w + 1, step))
+    if starts[-1] != n - w:
+        starts.append(n - w)
+    return starts
+
+
+def window_weights(window: Sequence[int], blend: str) -> np.ndarray:
+    """``(X, Y, Z)`` float32 weights of one window's cells: ``gaussian`` (sigma = window / 8 about its centre,
+    as MONAI's sliding_window_inference) or ``triangle`` (1 at the centre falling linearly to the edges), both
+    along x and y only (every window spans the whole height) and never below 1e-3, so cells that only one
+    window covers take its value."""
+    axes = []
+    for n in window[:2]:
+        centre = (np.arange(n) + 0.5) - n / 2
+        if blend == "gaussian":
+            axes.append(np.exp(-0.5 * (centre / (0.125 * n)) ** 2))
+        else:
+            axes.append(1.0 - np.abs(centre) / (n / 2))
+    w = axes[0][:, None] * axes[1][None, :]
+    w = np.maximum(w / w.max(), 1e-3)
+    return np.repeat(w[:, :, None], window[2], axis=2).astype(np.float32)
+
+
+def sliding_windows(x: np.ndarray, window: Sequence[int], predict: Any, overlap: float = 0.5,
+                    blend: str = "gaussian", batch: int = 4) -> np.ndarray:
+    """Predict over ``x`` ``(X, Y, Z)`` window by window and blend the overlaps.
+
+    ``predict`` maps a batch of inputs ``(B, *window)`` to outputs ``(B, C, *window)``; windows whose inputs
+    are identical (e.g. clipped open terrain) go through it once. Returns ``(C, X, Y, Z)``: for every
+    cell, the mean of the windows covering it weighted by :func:`window_weights`. ``window`` may not exceed
+    ``x`` on any axis (a window as large as ``x`` is one pass over all of it).
+    """
+    shape = x.shape
+    if any(w > n for w, n in zip(window, shape)):
+        raise SurrogateError(f"window {list(window)} exceeds the grid {list(shape)}")
+    boxes = [(i, j, k) for i in window_starts(shape[0], window[0], overlap)
+             for j in window_starts(shape[1], window[1], overlap) for k in window_starts(shape[2], window[2], overlap)]
+    crops = [x[i:i + window[0], j:j + window[1], k:k + window[2]] for i, j, k in boxes]
+    unique: dict[bytes, int] = {}
+    order = [unique.setdefault(c.tobytes(), len(unique)) for c in crops]
+    firsts = {u: n for n, u in reversed(list(enumerate(order)))}
+    outputs: list[np.ndarray] = []
+    todo = [crops[firsts[u]] for u in range(len(unique))]
+    for start in range(0, len(todo), batch):
+        outputs.extend(predict(np.stack(todo[start:start + batch])))
+    weights = window_weights(window, blend)
+    acc = np.zeros((outputs[0].shape[0], *shape), dtype=np.float32)
+    total = np.zeros(shape, dtype=np.float32)
+    for (i, j, k), u in zip(boxes, order):
+        sl = (slice(i, i + window[0]), slice(j, j + window[1]), slice(k, k + window[2]))
+        acc[(slice(None), *sl)] += outputs[u] * weights
+        total[sl] += weights
+    return acc / total
 
 
 def _first_sentence(exc: BaseException) -> str:
