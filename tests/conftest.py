@@ -57,8 +57,8 @@ def write_version_1(source: Path, out: Path) -> Path:
 
 @pytest.fixture(scope="session")
 def noisy_shard_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """``shard_dir``'s geometries and speeds with sampling noise: standard errors of 20 % of each value
-    (plus 2 % of the channel's rms), the fields one draw of them (schema v2)."""
+    """``shard_dir``'s geometries and speeds with sampling noise (``noise=0.2``: standard errors of
+    0.2 sqrt(2k/3) in u, v, w and 0.4 k in k), the fields one draw of them (schema v2)."""
     out = tmp_path_factory.mktemp("noisy")
     write_synthetic_dataset(out, n_geometries=6, speeds=(2.0, 5.0), grid=(16, 16, 8), wind_from_deg=(270.0, 180.0),
                             noise=0.2)

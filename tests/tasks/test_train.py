@@ -118,7 +118,7 @@ def test_noise_aware_training_logs_the_noise_floor_beside_the_error(noisy_shard_
     result = run(_compose(_tiny(noisy_shard_dir, tmp_path / "train", "trainer.limit_train_batches=2",
                                 "model.noise=inverse_variance", "model.unconverged_k=mask", "test_after_fit=false")))
     assert np.isfinite(result["val/nl2"]) and 0 < result["val/floor_nl2"] < result["val/nl2"]
-    assert 0.1 < result["val/floor_nl2_u"] < 0.3  # 20 % of each value (+2 % of the rms) per cell
+    assert 0.02 < result["val/floor_nl2_u"] < 0.1  # along the wind: 0.2 sqrt(2k/3) per cell, about 5 % of u
     assert load_surrogate(result["best_model_path"]).net.config["width"] == 4  # it loads as any other
 
 
