@@ -1,6 +1,8 @@
 """Surface-mounted cube: mean reattachment length behind it, against Martinuzzi & Tropea (1993).
 
     python bench/cube.py                                # H = 8 cells, 3,000 H steps, C = 0.1 (~35 s, 1 thread)
+    python bench/cube.py --cells 16 --steps 44000 --intensity 0.05   # a turbulent inflow (the default) at H = 16
+    python bench/cube.py --intensity 0 --floor no_slip  # the steady log-law inflow over bounce-back of before
     python bench/cube.py --cells 12                     # ~3 min
     python bench/cube.py --cells 16 --steps 44000       # ~10 min
     python bench/cube.py --engine xlb --cells 6 --steps 12000   # the XLB engine (about 20x slower)
@@ -9,8 +11,10 @@ Martinuzzi & Tropea measured a cube of height H in a channel of height 2H at Re_
 developed turbulent channel inflow) and found the mean recirculation behind it to reattach on
 the floor at x_r / H = 1.612 from the cube's rear face. Here: the lbmpy engine (or
 ``--engine xlb``), a cube of ``--cells`` cells, 2H of height under a free-slip top (their channel
-had a wall), periodic sides ``--width`` H apart, a steady log-law inflow (no inflow turbulence),
-Re_H = 4e4 in air (tau - 0.5 ~ 1e-5: the Smagorinsky model carries all the dissipation).
+had a wall), periodic sides ``--width`` H apart, a log-law inflow with synthetic turbulence of
+intensity ``--intensity`` (5 % by default, the centre of a turbulent channel; 0 for the steady inflow)
+and length ``--length`` H (the channel's half height), over the ``--floor`` wall model (log law by
+default), Re_H = 4e4 in air (tau - 0.5 ~ 1e-5: the Smagorinsky model carries all the dissipation).
 
 Measuring x_r
     The mean streamwise velocity u on the centre line in the first cell above the floor
@@ -33,6 +37,7 @@ import time
 import numpy as np
 
 from windplan.cfd import Inflow
+from windplan.checks import ArgumentParser, argument
 from windplan.geometry import Scene
 
 PUBLISHED_XR_OVER_H = 1.612  # Martinuzzi & Tropea (1993), J. Fluids Eng. 115:85-92
@@ -78,18 +83,22 @@ def cube_scene(h: int, width: float, upstream: float, downstream: float, buffer_
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--cells", type=int, default=8, help="cube height H in cells")
-    parser.add_argument("--steps", type=int, default=None, help="time steps (default 3,000 H: the same time in H/U)")
-    parser.add_argument("--average-from", type=float, default=0.5, help="fraction of the run before averaging")
-    parser.add_argument("--every", type=int, default=20, help="steps between samples")
-    parser.add_argument("--blocks", type=int, default=4, help="blocks of the averaging window for the spread")
-    parser.add_argument("--threads", type=int, default=1)
-    parser.add_argument("--smagorinsky", type=float, default=0.1)
-    parser.add_argument("--width", type=float, default=6.0, help="periodic spacing of the cubes [H]")
-    parser.add_argument("--upstream", type=float, default=3.0, help="inlet to front face [H]")
-    parser.add_argument("--downstream", type=float, default=8.0, help="rear face to sponge [H]")
-    parser.add_argument("--search", type=float, default=4.0, help="x_r is searched within this distance [H]")
+    parser = ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--cells", type=argument(minimum=2, integer=True), default=8, help="cube height H in cells")
+    parser.add_argument("--steps", type=argument(minimum=1, integer=True), default=None, help="time steps (default 3,000 H: the same time in H/U)")
+    parser.add_argument("--average-from", type=argument(minimum=0, maximum=1, strict_maximum=True), default=0.5, help="fraction of the run before averaging")
+    parser.add_argument("--every", type=argument(minimum=1, integer=True), default=20, help="steps between samples")
+    parser.add_argument("--blocks", type=argument(minimum=1, integer=True), default=4, help="blocks of the averaging window for the spread")
+    parser.add_argument("--threads", type=argument(minimum=1, integer=True), default=1)
+    parser.add_argument("--smagorinsky", type=argument(minimum=0), default=0.1)
+    parser.add_argument("--width", type=argument(minimum=0, strict=True), default=6.0, help="periodic spacing of the cubes [H]")
+    parser.add_argument("--upstream", type=argument(minimum=0, strict=True), default=3.0, help="inlet to front face [H]")
+    parser.add_argument("--downstream", type=argument(minimum=0, strict=True), default=8.0, help="rear face to sponge [H]")
+    parser.add_argument("--search", type=argument(minimum=0, strict=True), default=4.0, help="x_r is searched within this distance [H]")
+    parser.add_argument("--intensity", type=argument(minimum=0, maximum=1), default=0.05,
+                        help="inflow turbulence intensity (0: steady)")
+    parser.add_argument("--length", type=argument(minimum=0, strict=True), default=1.0, help="inflow integral length [H]")
+    parser.add_argument("--floor", choices=("log_law", "no_slip"), default="log_law", help="floor treatment (lbmpy)")
     parser.add_argument("--engine", choices=("lbmpy", "xlb"), default="lbmpy",
                         help="CFD engine (xlb: JAX backend, D3Q19 Smagorinsky-BGK; --threads is ignored)")
     args = parser.parse_args()
@@ -101,9 +110,14 @@ def main() -> None:
     options: dict[str, object] = {"smagorinsky": args.smagorinsky}
     if args.engine == "lbmpy":
         options["threads"] = args.threads
+        options["floor"] = args.floor
     solver = make_solver(args.engine, **options)
     scene, g = cube_scene(h, args.width, args.upstream, args.downstream, solver.buffer_cells_for)
-    inflow = Inflow(12.0, z0=1e-4, z_ref=0.05)
+    turbulence = None
+    if args.intensity > 0:
+        turbulence = {"profile": "uniform", "intensity": args.intensity, "length_scale": args.length * scene.dx * h,
+                      "sigma_ratios": [0.75, 0.5], "plane_ratios": [0.5, 0.5], "shear_stress": False}
+    inflow = Inflow(12.0, z0=1e-4, z_ref=0.05, turbulence=turbulence)
 
     t0 = time.perf_counter()
     sim = solver.prepare(scene, inflow)
@@ -111,6 +125,7 @@ def main() -> None:
     start = max(1, int(args.average_from * steps))
     edges = np.linspace(start, steps, args.blocks + 1).round().astype(int)[1:]
     print(f"{args.engine}: cube H = {h} cells, grid {g['nx']}x{g['ny']}x{g['nz']}, C = {args.smagorinsky}, "
+          f"inflow intensity {args.intensity:g} (L = {args.length:g} H), floor {args.floor}, "
           f"tau - 0.5 = {sim.units.tau - 0.5:.2e}, U_H = {u_h:.4f} cells/step; {steps} steps = {steps * u_h / h:.0f} H/U, "
           f"averaging every {args.every} from step {start} ({(steps - start) * u_h / h:.0f} H/U)", flush=True)
     snapshots: list[tuple[int, np.ndarray]] = []

@@ -34,7 +34,7 @@ def test_a_window_larger_than_the_grid_is_one_pass_over_it(trained_checkpoint):
     whole = surrogate.with_inference(window=None).predict_model_frame(sdf, 4.0)
     np.testing.assert_array_equal(surrogate.with_inference(window=(64, 64, 32)).predict_model_frame(sdf, 4.0), whole)
     np.testing.assert_array_equal(surrogate.predict_model_frame(sdf, 4.0), whole)
-    for bad, match in [({"window": (16, 15, 8)}, "multiples of 4"), ({"overlap": 1.0}, r"overlap must be in \[0, 1\)"),
+    for bad, match in [({"window": (16, 15, 8)}, "multiples of 4"), ({"overlap": 1.0}, "window overlap must be < 1, got 1.0"),
                        ({"blend": "median"}, "unknown window blend")]:
         with pytest.raises(SurrogateError, match=match):
             surrogate.with_inference(**bad)

@@ -23,8 +23,10 @@ from matplotlib.figure import Figure
 from windplan.errors import plain, plural
 from windplan.planning import PlanningError
 from windplan.tasks.cli import TaskError, config_number, one_line, refusals
-from windplan.tasks.plan import PlanTaskError, cfd_flow
+from windplan.tasks.plan import PlanTaskError
 from windplan.tasks.plan import run as plan
+from windplan.tasks.scenario import scenario_option
+from windplan.tasks.winds import cfd_flow
 
 CONF_DIR = Path(__file__).resolve().parents[2] / "conf"
 COARSE = ["scenario.dx=0.25", "planner.poly4d_error_m=0.05"]
@@ -60,7 +62,7 @@ def test_numbers_in_messages_are_plain(tmp_path):
 
 @pytest.mark.parametrize(("speed", "message"), [("-1", "speed must be >= 0 m/s, got speed=-1"),
                                                 ("fast", r"speed must be a number \[m/s\], got speed=fast"),
-                                                ("nan", r"speed must be a finite number \[m/s\], got speed=nan")])
+                                                ("nan", r"speed must be finite \[m/s\], got speed=nan")])
 def test_a_bad_speed_is_refused_before_anything_else(tmp_path, caplog, speed, message):
     with caplog.at_level(logging.WARNING):
         text = _refusal(PlanTaskError, _plan(tmp_path, f"speed={speed}"))
@@ -87,7 +89,8 @@ def test_the_cfd_hint_names_the_scenario_config_not_the_scene(tmp_path, two_box_
     HydraConfig.instance().set_config(cfg)  # what @hydra.main does before the task runs
     try:
         scene = Scene(two_box_occupancy, 4.0, name=cfg.scenario.name)
-        text = _refusal(PlanTaskError, lambda: cfd_flow(cfg, scene, 5.0, 270.0))
+        text = _refusal(PlanTaskError, lambda: cfd_flow(cfg.cfd_flow, scene, 5.0, 270.0,
+                                                             scenario_option=scenario_option(cfg)))
     finally:
         HydraConfig.instance().cfg = None
     assert "`python simulate.py scenario=helsinki speed=5 wind_from_deg=270`" in text
@@ -100,12 +103,17 @@ def test_fly_hints_at_the_scenario_config_the_plan_recorded(tmp_path):
     plan(_compose("plan", ["source=naive", *COARSE, f"paths.output_dir={tmp_path / 'plan'}",
                            f"cfd_flow={tmp_path / 'none.h5'}"]))
     saved = json.loads((tmp_path / "plan" / "plan_naive.json").read_text())
-    assert saved["source"]["scenario_option"] == "scenario1"
-    saved["source"].update(scenario="helsinki_centre", scenario_option="helsinki")
+    assert saved["provenance"]["scenario_option"] == "scenario1"
+    # plan.py records the default flow path of the scene, data/flows/<scene>.h5, which is also fly.py's fallback
+    flows = tmp_path / "data" / "flows"
+    saved["provenance"].update(scenario="helsinki_centre", scenario_option="helsinki",
+                               cfd_flow=str(flows / "helsinki_centre.h5"))
     (tmp_path / "plan_city.json").write_text(json.dumps(saved))
     text = _refusal(FlyTaskError, lambda: fly(_compose("fly", [f"plan={tmp_path / 'plan_city.json'}", "backend=none",
+                                                              f"paths.data_dir={tmp_path / 'data'}",
                                                               f"paths.output_dir={tmp_path / 'fly'}"])))
     assert "`python simulate.py scenario=helsinki`" in text and not (tmp_path / "fly").exists()
+    assert text.count("helsinki_centre.h5") == 1, text  # the one place looked at, named once
 
 
 def test_a_broken_checkpoint_is_one_clear_line_that_never_advises_unsafe_loading(tmp_path):
@@ -231,3 +239,13 @@ def test_a_refused_run_leaves_its_directory_only_if_it_wrote_results(tmp_path, w
         log_file.close()
     assert run_dir.exists() == wrote_results and (tmp_path / "outputs").exists()
     assert closed == (not wrote_results)  # the log was closed before its folder went
+
+
+def test_a_config_the_task_layer_cannot_compose_is_one_task_error_line():
+    from windplan.tasks import compose
+
+    with pytest.raises(TaskError, match=r"^Could not override 'backend.bogus'.*\+backend.bogus=1$") as info:
+        compose("fly", ["backend.bogus=1"])
+    assert "\n" not in str(info.value)
+    with pytest.raises(TaskError, match="Could not find 'backend/warp'; the options are cflib, none, sim"):
+        compose("fly", ["backend=warp"])

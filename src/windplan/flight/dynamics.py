@@ -3,9 +3,9 @@
 The simulator (:class:`windplan.flight.sim.SimBackend`) flies rotorpy's ``Multirotor``
 (``aero=True``, ``control_abstraction="cmd_motor_speeds"``, no ground model) under rotorpy's
 ``SE3Control``. Both are written for clarity: one 2 ms step builds scipy ``Rotation`` objects
-and small arrays dozens of times and runs ``scipy.integrate.solve_ivp``, about 3 ms of CPU a
-step, so a 10 s flight costs tens of CPU seconds, too much for studies of hundreds of flights
-on a shared machine. This module transcribes the two into numba-compiled functions:
+and small arrays dozens of times and runs ``scipy.integrate.solve_ivp``, so a flight costs
+more CPU time than it lasts (docs/flight.md gives the measured rate), too much for studies of
+hundreds of flights on a shared machine. This module transcribes the two into numba-compiled functions:
 
 * :func:`state_derivative`: ``Multirotor._s_dot_fn`` with ``compute_body_wrench`` (rotor thrust
   and translational lift, rotor drag, parasitic drag, flapping and yaw moments, the motor lag,
@@ -36,7 +36,8 @@ from typing import Any
 import numpy as np
 from numba import njit
 
-from windplan.challenge.turbulence import eddy_time_scale, mixing_length
+from windplan.challenge.turbulence import eddy_time_scale, gust_length
+from windplan.conventions import GRAVITY
 from windplan.geometry.interpolate import _trilinear
 
 #: scipy's RK45 step-size rules (``scipy.integrate._ivp.rk``).
@@ -240,8 +241,9 @@ def fly_nominal(s0: np.ndarray, integral0: np.ndarray, ref: np.ndarray, n_settle
     ``ref`` is ``(n, 3, 3)``: position, velocity and acceleration set-points of every step
     (settle included; ``n - 1 - n_settle`` trajectory steps); ``normals`` ``(n, 3)`` the wind's
     standard normal draws in the order :class:`~windplan.flight.wind.CfdWind` makes them; the
-    wind ``grid`` is ``(nx, ny, nz, 5)`` u, v, w, k, building distance; ``fixed_length <= 0``
-    uses the mixing length capped at ``cap``; ``lost_step`` is the step whose time reaches an
+    wind ``grid`` is ``(nx, ny, nz, 6)`` u, v, w, k, building distance, inflow length (0: none);
+    ``fixed_length <= 0`` uses :func:`~windplan.challenge.turbulence.gust_length` (``cap`` caps the
+    mixing length where no inflow length is known); ``lost_step`` is the step whose time reaches an
     injected loss of tracking (-1: none).
 
     Returns ``(records, steps, outcome)``: ``records`` ``(steps, 13)`` x, v, q, w at each step's
@@ -268,7 +270,8 @@ def fly_nominal(s0: np.ndarray, integral0: np.ndarray, ref: np.ndarray, n_settle
                 step = t - t_prev
                 if step > 0:
                     speed = np.sqrt(row[0] ** 2 + row[1] ** 2 + row[2] ** 2)
-                    length = fixed_length if fixed_length > 0 else mixing_length(x[2] - origin[2], row[4], gdx, cap)
+                    length = fixed_length if fixed_length > 0 else gust_length(x[2] - origin[2], row[4], gdx, cap,
+                                                                               row[5])
                     decay = np.exp(-step / eddy_time_scale(length, speed, row[3]))
                     z = decay * z + np.sqrt(1.0 - decay * decay) * normals[i]
             t_prev = t
@@ -300,7 +303,7 @@ def pack_parameters(params: dict[str, Any]) -> np.ndarray:
     """rotorpy's ``quad_params`` as the flat array the kernels read (order fixed here)."""
     return np.array([params["k_eta"], params["k_m"], params.get("k_d", 0.0), params.get("k_z", 0.0),
                      params.get("k_h", 0.0), params.get("k_flap", 0.0), params.get("c_Dx", 0.0),
-                     params.get("c_Dy", 0.0), params.get("c_Dz", 0.0), params["mass"], 9.81, params["tau_m"],
+                     params.get("c_Dy", 0.0), params.get("c_Dz", 0.0), params["mass"], GRAVITY, params["tau_m"],
                      params["rotor_speed_min"], params["rotor_speed_max"]], dtype=np.float64)
 
 

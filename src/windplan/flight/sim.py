@@ -51,10 +51,12 @@ from typing import Any
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from windplan.checks import check_number, check_vector
+from windplan.conventions import GRAVITY
 from windplan.flight.backend import log_clock, resample, resample_attitude
 from windplan.flight.dynamics import rotation_matrix
 from windplan.flight.errors import FlightError
-from windplan.flight.geofence import Geofence
+from windplan.flight.geofence import DEFAULT_MARGIN_M, Geofence
 from windplan.flight.log import FlightLog
 from windplan.flight.wind import CfdWind, _check_grid, check_occupancy
 from windplan.planning import ClearanceChecker, Plan
@@ -97,20 +99,11 @@ def _rotorpy() -> dict[str, Any]:
 
 def _number(name: str, value: Any, *, strict: bool = False) -> float:
     """``value`` as a float that is finite and >= 0 (> 0 when ``strict``), else FlightError."""
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        v = math.nan
-    if not (math.isfinite(v) and (v > 0 if strict else v >= 0)):
-        raise FlightError(f"{name} must be a finite number {'> 0' if strict else '>= 0'}, got {value!r}")
-    return v
+    return check_number(value, name, minimum=0, strict=strict, error=FlightError)
 
 
 def _vector3(name: str, value: Any) -> np.ndarray:
-    v = np.broadcast_to(np.asarray(value, dtype=float), (3,)) if np.ndim(value) == 0 else np.asarray(value, dtype=float)
-    if v.shape != (3,) or not np.all(np.isfinite(v)) or np.any(v < 0):
-        raise FlightError(f"{name} must be a finite number >= 0 or three of them (x, y, z), got {value!r}")
-    return v.astype(float).copy()
+    return np.array(check_vector(value, name, minimum=0, broadcast=True, error=FlightError))
 
 
 class IntegralSE3Control:
@@ -240,8 +233,9 @@ class SimBackend:
         Log rate [Hz] (100), at most ``sim_rate_hz``.
     turbulence
         False flies in the mean field only.
-    length_scale_m, max_length_scale_m
-        Turbulence length scale options of :class:`~windplan.flight.wind.CfdWind`.
+    length_scale_m, max_length_scale_m, inflow_length_m
+        Turbulence length scale options of :class:`~windplan.flight.wind.CfdWind` (``inflow_length_m``:
+        the CFD inlet's ``L_u^x`` per cell height, None for a laminar or unknown inlet).
     vehicle_radius_m
         Prop-guard radius [m] for contacts (0.08: see :data:`DEFAULT_VEHICLE_RADIUS_M`).
     foot_m
@@ -257,7 +251,8 @@ class SimBackend:
         lets the gusts and the controller's residual settle, as a real vehicle hovers after
         take-off; without the integral it lets the drag offset build (PD poles -2 +- 1.6j 1/s).
     geofence_margin_m
-        Growth [m] of the plan's corridor for the geofence (0.3, as the null backend).
+        Growth [m] of the plan's corridor for the geofence
+        (:data:`~windplan.flight.geofence.DEFAULT_MARGIN_M`, as every backend).
     landing_speed_m_s
         Descent speed [m/s] of the fail-safe landing (0.3).
     tracking_lost_at_s
@@ -285,12 +280,13 @@ class SimBackend:
         turbulence: bool = True,
         length_scale_m: float | None = None,
         max_length_scale_m: float | None = None,
+        inflow_length_m: np.ndarray | None = None,
         vehicle_radius_m: float = DEFAULT_VEHICLE_RADIUS_M,
         foot_m: float = DEFAULT_FOOT_M,
         position_ki: float | tuple[float, float, float] = DEFAULT_KI,
         integral_limit_m_s2: float | tuple[float, float, float] = DEFAULT_INTEGRAL_LIMIT,
         settle_s: float = 2.0,
-        geofence_margin_m: float = 0.3,
+        geofence_margin_m: float = DEFAULT_MARGIN_M,
         landing_speed_m_s: float = 0.3,
         tracking_lost_at_s: float | None = None,
         wind_source: str = "cfd",
@@ -314,7 +310,8 @@ class SimBackend:
             raise FlightError(f"unknown sim engine {engine!r}; choose one of {list(ENGINES)}")
         self.engine = str(engine)
         self.wind = CfdWind(fields, dx, origin, occupancy=occupancy, turbulence=turbulence,
-                            length_scale_m=length_scale_m, max_length_scale_m=max_length_scale_m)
+                            length_scale_m=length_scale_m, max_length_scale_m=max_length_scale_m,
+                            inflow_length_m=inflow_length_m)
         self.dx, self.origin = _check_grid(dx, origin)
         self.occupancy = check_occupancy(occupancy, self.wind.shape)
         self._rp = _rotorpy()
@@ -322,7 +319,7 @@ class SimBackend:
     # --- one flight ---------------------------------------------------------------------------
     def _vehicle(self, start: np.ndarray) -> tuple[Any, dict[str, np.ndarray], IntegralSE3Control]:
         params = copy.deepcopy(self._rp["quad_params"])
-        hover = math.sqrt(params["mass"] * 9.81 / (params["num_rotors"] * params["k_eta"]))
+        hover = math.sqrt(params["mass"] * GRAVITY / (params["num_rotors"] * params["k_eta"]))
         state = {"x": start.copy(), "v": np.zeros(3), "q": np.array([0.0, 0.0, 0.0, 1.0]), "w": np.zeros(3),
                  "wind": np.zeros(3), "rotor_speeds": np.full(params["num_rotors"], hover)}
         se3 = self._rp["SE3Control"](params)
@@ -333,7 +330,7 @@ class SimBackend:
                                                                          self.integral_limit)
         # RK45 as rotorpy's default, started at the full step: rotorpy would pick the first step
         # by scipy's heuristic each step (two extra evaluations of the dynamics), which the error
-        # control then takes back to the step anyway (bit-identical flights, 8 % less CPU measured)
+        # control then takes back to the step anyway (bit-identical flights, less CPU)
         vehicle = self._rp["Multirotor"](params, initial_state=copy.deepcopy(state),
                                          control_abstraction="cmd_motor_speeds", aero=True,
                                          integrator_kwargs={"method": "RK45", "first_step": 1.0 / self.sim_rate_hz})
@@ -350,7 +347,7 @@ class SimBackend:
         to well below a millimetre per second squared in 5 m/s.
         """
         n = len(state["rotor_speeds"])
-        weight = np.array([0.0, 0.0, vehicle.mass * 9.81])
+        weight = np.array([0.0, 0.0, vehicle.mass * GRAVITY])
         rot, omega, aero = np.eye(3), state["rotor_speeds"].copy(), np.zeros(3)
         for _ in range(10):
             force_b, _ = vehicle.compute_body_wrench(np.zeros(3), omega, rot.T @ -np.asarray(wind, float))

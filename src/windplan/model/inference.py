@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from windplan.checks import check_number
 from windplan.conventions import FIELD_CHANNELS
 from windplan.data.errors import DataError
 from windplan.data.stats import NormStats, targets_to_fields
@@ -35,7 +36,7 @@ from windplan.files import atomic_path
 from windplan.geometry.rotation import fields_to_world, to_model_frame
 from windplan.geometry.scene import Scene
 from windplan.model.film_unet import FilmUNet
-from windplan.model.schema import CHECKPOINT_FORMAT, CHECKPOINT_KEY, normalise_inputs, sdf_limits
+from windplan.model.schema import CHECKPOINT_FORMAT, CHECKPOINT_KEY, describe_checkpoint, normalise_inputs, sdf_limits
 
 log = logging.getLogger(__name__)
 
@@ -86,8 +87,7 @@ class Surrogate:
         self.stats = stats
         self.dx = float(dx)
         self.channels = list(channels)
-        if not 0.0 <= float(overlap) < 1.0:
-            raise SurrogateError(f"window overlap must be in [0, 1), got {overlap!r}")
+        overlap = check_number(overlap, "window overlap", minimum=0, maximum=1, strict_maximum=True, error=SurrogateError)
         if blend not in BLENDS:
             raise SurrogateError(f"unknown window blend {blend!r}; choose one of {BLENDS}")
         if window == "auto":
@@ -116,11 +116,8 @@ class Surrogate:
         return self
 
     def describe(self) -> dict[str, Any]:
-        """The plain-data description stored in checkpoints (see :data:`CHECKPOINT_KEY`)."""
-        from windplan import __version__
-
-        return {"format": CHECKPOINT_FORMAT, "windplan_version": __version__, "net": dict(self.net.config),
-                "stats": self.stats.as_dict(), "dx": self.dx, "channels": list(self.channels)}
+        """The plain-data description stored in checkpoints (:func:`~windplan.model.schema.describe_checkpoint`)."""
+        return describe_checkpoint(self.net.config, self.stats, self.dx, self.channels)
 
     def save(self, path: str | os.PathLike[str]) -> Path:
         """Write a slim surrogate file (description and weights, no optimizer state) that

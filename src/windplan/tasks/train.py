@@ -51,9 +51,10 @@ def set_threads(threads: Any) -> None:
         return
     import torch
 
-    if isinstance(threads, bool) or not isinstance(threads, int) or threads < 1:
-        raise TaskError(f"threads must be a whole number >= 1 (or null for torch's choice), got threads={threads!r}")
-    torch.set_num_threads(threads)
+    from windplan.checks import check_number
+
+    torch.set_num_threads(check_number(threads, "threads", minimum=1, integer=True, error=TaskError,
+                                       shown=f"threads={threads!r}"))
 
 
 def noise_aware(model_cfg: DictConfig) -> bool:
