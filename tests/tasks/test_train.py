@@ -153,3 +153,24 @@ def test_evaluation_reports_the_noise_floor_for_a_checkpoint_trained_without_err
     summary = run(_compose(_tiny(v1_shard_dir, tmp_path / "v1", "mode=eval", f"ckpt_path={trained_checkpoint}")))
     assert np.isfinite(summary["model"]["nl2"]) and np.isnan(summary["noise_floor"]["nl2"])
     assert "No sample carries sampling errors (shard schema v1)" in (tmp_path / "v1" / "eval.md").read_text()
+
+
+def test_the_dataset_v3_experiments_train_noise_aware_and_resume(noisy_shard_dir, tmp_path):
+    for name in ("tunnel_v3", "city_v3"):
+        cfg = _compose([f"experiment={name}", "paths.output_dir=unused"])
+        assert cfg.data.data_dir.endswith("dataset-v3") and cfg.data.cache == "memory" and cfg.threads == 1
+        assert cfg.model.noise == "inverse_variance" and cfg.model.channels_last and cfg.data.k_transform == "sqrt"
+    # One command to train, the same command with ckpt_path to go on from where it stopped.
+    args = ["experiment=city_v3", "data.dx=null", "data.heldout_geometries=[]", "data.heldout_families=[]",
+            "model.width=4", "model.depth=3", "model.emb_dim=8", "trainer.max_time=null", "test_after_fit=false",
+            "+trainer.limit_train_batches=2", "+trainer.limit_val_batches=1", "callbacks.progress_bar.refresh_rate=0"]
+    first = run(_compose([*args, f"data.data_dir={noisy_shard_dir}", "data.val=0.17", "data.test=0.17",
+                          f"paths.output_dir={tmp_path / 'a'}", "trainer.max_epochs=1"]))
+    last = tmp_path / "a" / "checkpoints" / "last.ckpt"
+    assert np.isfinite(first["val/floor_nl2"]) and last.is_file()
+    second = run(_compose([*args, f"data.data_dir={noisy_shard_dir}", "data.val=0.17", "data.test=0.17",
+                           f"paths.output_dir={tmp_path / 'b'}", "trainer.max_epochs=2", f"ckpt_path={last}"]))
+    import torch
+
+    resumed = torch.load(tmp_path / "b" / "checkpoints" / "last.ckpt", map_location="cpu", weights_only=True)
+    assert resumed["epoch"] == 1 and resumed["global_step"] == 4 and np.isfinite(second["val/nl2"])
