@@ -3,6 +3,7 @@
     python bench/training.py --data /path/to/shards                  # experiment=tunnel, 2 epochs x 2 rounds each
     python bench/training.py --data /path/to/shards --experiment city --epochs 1 --rounds 1
     python bench/training.py --network-only                          # no data: the network's own step only
+    python bench/training.py --data /path/to/shards --decompose      # + the new settings with torch's threads
 
 Two measurements, each of ``old`` and ``new`` in this one process, alternated round by round (the CPU is
 shared: alternation gives both the same load, and every result is also a ratio to the other):
@@ -41,6 +42,8 @@ ROOT = Path(__file__).resolve().parents[1]
 CONF = ROOT / "conf"
 #: Settings of the experiments before this benchmark (streaming gzip reads, torch's threads, contiguous layout).
 OLD = ["data.cache=none", "model.channels_last=false", "threads=null"]
+#: With ``--decompose``, the new settings but torch's threads: what the cache and the layout give alone.
+NEW_TORCH_THREADS = ["threads=null"]
 VARIANTS = ("old", "new")
 
 
@@ -170,18 +173,37 @@ def _grid_of(cfg: Any) -> tuple[int, int, int]:
 
 
 class EpochClock(L.Callback):
-    """Wall time of every epoch (start to next start, or to the end of fit); the run's config adds it as
-    ``callbacks.epoch_clock`` and :attr:`last` is the latest one made."""
+    """Wall time of every epoch (start to next start, or to the end of fit) and where it went: the training
+    steps (forward, loss, backward, optimiser: batch start to batch end), validation (its loop, data
+    included), and the rest (waiting for training batches, logging, checkpoints, Lightning's own work).
+    The run's config adds it as ``callbacks.epoch_clock``; :attr:`last` is the latest one made."""
 
     last: EpochClock | None = None
 
     def __init__(self) -> None:
         self.starts: list[float] = []
         self.end = float("nan")
+        self.step_s = 0.0
+        self.val_s = 0.0
+        self._t = 0.0
         EpochClock.last = self
 
     def on_train_epoch_start(self, trainer: L.Trainer, module: L.LightningModule) -> None:
         self.starts.append(time.perf_counter())
+
+    def on_train_batch_start(self, trainer: L.Trainer, module: L.LightningModule, batch: Any, batch_idx: int) -> None:
+        self._t = time.perf_counter()
+
+    def on_train_batch_end(self, trainer: L.Trainer, module: L.LightningModule, outputs: Any, batch: Any,
+                           batch_idx: int) -> None:
+        self.step_s += time.perf_counter() - self._t
+
+    def on_validation_start(self, trainer: L.Trainer, module: L.LightningModule) -> None:
+        self._v = time.perf_counter()
+
+    def on_validation_end(self, trainer: L.Trainer, module: L.LightningModule) -> None:
+        if not trainer.sanity_checking:
+            self.val_s += time.perf_counter() - self._v
 
     def on_fit_end(self, trainer: L.Trainer, module: L.LightningModule) -> None:
         self.end = time.perf_counter()
@@ -190,8 +212,9 @@ class EpochClock(L.Callback):
         return [b - a for a, b in zip(self.starts, [*self.starts[1:], self.end])]
 
 
-def bench_epochs(overrides: list[str], data: Path, epochs: int, rounds: int) -> list[dict[str, Any]]:
-    """Real epochs of ``train.py`` with ``overrides``, old and new alternated ``rounds`` times."""
+def bench_epochs(overrides: list[str], data: Path, epochs: int, rounds: int,
+                 variants: tuple[str, ...] = VARIANTS) -> list[dict[str, Any]]:
+    """Real epochs of ``train.py`` with ``overrides``, the ``variants`` alternated ``rounds`` times."""
     from hydra import compose, initialize_config_dir
 
     from windplan.tasks.train import run
@@ -199,9 +222,9 @@ def bench_epochs(overrides: list[str], data: Path, epochs: int, rounds: int) -> 
     rows = []
     default_threads = torch.get_num_threads()
     for r in range(rounds):
-        for name in VARIANTS:
+        for name in variants:
             with tempfile.TemporaryDirectory(prefix="bench-training-") as tmp:
-                extra = OLD if name == "old" else []
+                extra = {"old": OLD, "new": [], "new, torch's threads": NEW_TORCH_THREADS}[name]
                 with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
                     cfg = compose("train", [*overrides, f"data.data_dir={data}", f"paths.output_dir={tmp}", "logger=csv",
                                             "test_after_fit=false", f"trainer.max_epochs={epochs}",
@@ -214,9 +237,12 @@ def bench_epochs(overrides: list[str], data: Path, epochs: int, rounds: int) -> 
                 threads = torch.get_num_threads()
                 epoch_s = clock.epochs()
                 rows.append({"variant": name, "round": r, "setup_s": clock.starts[0] - t0, "epoch_s": epoch_s,
-                             "threads": threads, "total_s": time.perf_counter() - t0})
+                             "threads": threads, "total_s": time.perf_counter() - t0, "steps_s": clock.step_s,
+                             "val_s": clock.val_s, "other_s": sum(epoch_s) - clock.step_s - clock.val_s})
                 print(f"  round {r} {name}: set-up {rows[-1]['setup_s']:.1f} s, epochs "
-                      f"{[round(e, 1) for e in epoch_s]} s ({threads} threads)", flush=True)
+                      f"{[round(e, 1) for e in epoch_s]} s ({threads} threads; in all epochs: training steps "
+                      f"{clock.step_s:.1f} s, validation {clock.val_s:.1f} s, the rest {rows[-1]['other_s']:.1f} s)",
+                      flush=True)
     torch.set_num_threads(default_threads)
     return rows
 
@@ -230,6 +256,8 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=3, help="network-only steps per timed block (default 3)")
     parser.add_argument("--network-only", action="store_true", help="skip the real epochs (no data needed)")
     parser.add_argument("--grid", type=int, nargs=3, help="network-only grid without --data (default the tunnel's)")
+    parser.add_argument("--decompose", action="store_true",
+                        help="also run the new settings with torch's threads (the cache and layout alone)")
     args = parser.parse_args()
     if not args.network_only and (args.data is None or not args.data.is_dir()):
         sys.exit(f"error: --data {args.data} is not a directory of shards (or pass --network-only)")
@@ -265,7 +293,8 @@ def main() -> None:
         return
     print(f"\nreal epochs of python train.py experiment={args.experiment} on {args.data} "
           f"({args.epochs} epochs x {args.rounds} rounds per variant):")
-    rows = bench_epochs(overrides, args.data, args.epochs, args.rounds)
+    variants = (*VARIANTS, "new, torch's threads") if args.decompose else VARIANTS
+    rows = bench_epochs(overrides, args.data, args.epochs, args.rounds, variants)
     from windplan.data.datamodule import ShardDataModule
 
     dm = ShardDataModule(args.data, multiple=2 ** (int(cfg.model.depth) - 1), dx=cfg.data.dx, check_finite=False,
@@ -278,13 +307,16 @@ def main() -> None:
         int(cfg.model.width), int(cfg.model.depth), dm.grid, float(dm.dx)) / 1e9  # type: ignore[arg-type]
     print(f"\n{n_train} training and {n_val} validation samples per epoch at {'x'.join(map(str, dm.grid))}, "
           f"{flops:.0f} GFLOP per epoch")
-    print("| variant | threads | set-up [s] | epoch [s] (median) | all epochs [s] | train samples/s | GFLOP/s | x old |")
-    print("|---|---|---|---|---|---|---|---|")
-    med = {v: statistics.median([e for r in rows if r["variant"] == v for e in r["epoch_s"]]) for v in VARIANTS}
-    for v in VARIANTS:
+    print("| variant | threads | set-up [s] | epoch [s] (median) | all epochs [s] | steps / validation / rest [%] "
+          "| train samples/s | GFLOP/s | x old |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    med = {v: statistics.median([e for r in rows if r["variant"] == v for e in r["epoch_s"]]) for v in variants}
+    for v in variants:
         mine = [r for r in rows if r["variant"] == v]
+        total = sum(sum(r["epoch_s"]) for r in mine)
+        share = " / ".join(f"{100 * sum(r[k] for r in mine) / total:.0f}" for k in ("steps_s", "val_s", "other_s"))
         print(f"| {v} | {mine[0]['threads']} | {statistics.median([r['setup_s'] for r in mine]):.1f} | {med[v]:.1f} "
-              f"| {[round(e, 1) for r in mine for e in r['epoch_s']]} | {n_train / med[v]:.2f} "
+              f"| {[round(e, 1) for r in mine for e in r['epoch_s']]} | {share} | {n_train / med[v]:.2f} "
               f"| {flops / med[v]:.1f} | {med['old'] / med[v]:.2f} |")
     print(f"load average after: {os.getloadavg()[0]:.2f}")
     print(f"goal: epochs >= 3x faster than old: {med['old'] / med['new']:.2f}x "
