@@ -112,3 +112,65 @@ def test_train_config_shape_follows_house_style():
                 continue
             assert defaults[key].default != value, f"trainer/{name}.yaml repeats the default {key}={value}"
     assert "api_key" not in (CONF_DIR / "logger" / "wandb.yaml").read_text().lower().replace("wandb_api_key", "")
+
+
+def test_noise_aware_training_logs_the_noise_floor_beside_the_error(noisy_shard_dir, tmp_path):
+    result = run(_compose(_tiny(noisy_shard_dir, tmp_path / "train", "trainer.limit_train_batches=2",
+                                "model.noise=inverse_variance", "model.unconverged_k=mask", "test_after_fit=false")))
+    assert np.isfinite(result["val/nl2"]) and 0 < result["val/floor_nl2"] < result["val/nl2"]
+    assert 0.02 < result["val/floor_nl2_u"] < 0.1  # along the wind: 0.2 sqrt(2k/3) per cell, about 5 % of u
+    assert load_surrogate(result["best_model_path"]).net.config["width"] == 4  # it loads as any other
+
+
+def test_noise_aware_training_on_schema_1_data_is_refused_in_one_line(v1_shard_dir, tmp_path):
+    from windplan.data import DataError
+
+    with pytest.raises(DataError) as err:
+        run(_compose(_tiny(v1_shard_dir, tmp_path, "model.noise=inverse_variance")))
+    assert "\n" not in str(err.value) and "schema v1" in str(err.value) and "model.noise=none" in str(err.value)
+
+
+def test_evaluation_reports_the_noise_floor_for_a_checkpoint_trained_without_errors(trained_checkpoint,
+                                                                                    noisy_shard_dir, v1_shard_dir,
+                                                                                    tmp_path):
+    from windplan.data.datamodule import ShardDataModule
+    from windplan.data.dataset import read_model_frame_sample
+
+    summary = run(_compose(_tiny(noisy_shard_dir, tmp_path / "noisy", "mode=eval", f"ckpt_path={trained_checkpoint}")))
+    dm = ShardDataModule(noisy_shard_dir, multiple=4, val=0.17, test=0.17)
+    dm.prepare_split()
+    floors = []
+    for ref in dm.split["test"]:
+        s = read_model_frame_sample(ref, stderr=True)
+        fluid = s.fluid[None]
+        floors.append(np.linalg.norm((s.stderr * fluid).ravel()) / np.linalg.norm((s.fields * fluid).ravel()))
+    assert summary["n_with_errors"] == summary["n_samples"] == len(floors) == 2
+    assert summary["noise_floor"]["nl2"] == pytest.approx(np.mean(floors), rel=1e-4)
+    assert summary["model_vs_mean"]["nl2"] < summary["model"]["nl2"]
+    text = (tmp_path / "noisy" / "eval.md").read_text()
+    assert "| noise_floor |" in text and "| model_vs_mean |" in text
+    # The same checkpoint on data without sampling errors: the same kind of result, the floor unknown.
+    summary = run(_compose(_tiny(v1_shard_dir, tmp_path / "v1", "mode=eval", f"ckpt_path={trained_checkpoint}")))
+    assert np.isfinite(summary["model"]["nl2"]) and np.isnan(summary["noise_floor"]["nl2"])
+    assert "No sample carries sampling errors (shard schema v1)" in (tmp_path / "v1" / "eval.md").read_text()
+
+
+def test_the_dataset_v3_experiments_train_noise_aware_and_resume(noisy_shard_dir, tmp_path):
+    for name in ("tunnel_v3", "city_v3"):
+        cfg = _compose([f"experiment={name}", "paths.output_dir=unused"])
+        assert cfg.data.data_dir.endswith("dataset-v3") and cfg.data.cache == "memory" and cfg.threads == 1
+        assert cfg.model.noise == "inverse_variance" and cfg.model.channels_last and cfg.data.k_transform == "sqrt"
+    # One command to train, the same command with ckpt_path to go on from where it stopped.
+    args = ["experiment=city_v3", "data.dx=null", "data.heldout_geometries=[]", "data.heldout_families=[]",
+            "model.width=4", "model.depth=3", "model.emb_dim=8", "trainer.max_time=null", "test_after_fit=false",
+            "+trainer.limit_train_batches=2", "+trainer.limit_val_batches=1", "callbacks.progress_bar.refresh_rate=0"]
+    first = run(_compose([*args, f"data.data_dir={noisy_shard_dir}", "data.val=0.17", "data.test=0.17",
+                          f"paths.output_dir={tmp_path / 'a'}", "trainer.max_epochs=1"]))
+    last = tmp_path / "a" / "checkpoints" / "last.ckpt"
+    assert np.isfinite(first["val/floor_nl2"]) and last.is_file()
+    second = run(_compose([*args, f"data.data_dir={noisy_shard_dir}", "data.val=0.17", "data.test=0.17",
+                           f"paths.output_dir={tmp_path / 'b'}", "trainer.max_epochs=2", f"ckpt_path={last}"]))
+    import torch
+
+    resumed = torch.load(tmp_path / "b" / "checkpoints" / "last.ckpt", map_location="cpu", weights_only=True)
+    assert resumed["epoch"] == 1 and resumed["global_step"] == 4 and np.isfinite(second["val/nl2"])
