@@ -79,6 +79,23 @@ def along_wind(fields: np.ndarray, wind_from_deg: float) -> np.ndarray:
     return out
 
 
+def noise_floor(fields: np.ndarray, stderr: np.ndarray, occupancy: np.ndarray, channels: list[str],
+                wind_from_deg: float) -> dict[str, float]:
+    """:func:`errors` of the exact mean flow against this CFD: the standard errors (world frame, u and v
+    independent) as a perturbation of ``fields``, turned into the wind's axes as variances add (along:
+    sqrt(se_u^2 sin^2 + se_v^2 cos^2), across likewise), so that each channel's floor is its own and the
+    overall one is ||se|| / ||cfd||."""
+    to = math.radians(wind_from_deg + 180.0)
+    s2, c2 = math.sin(to) ** 2, math.cos(to) ** 2
+    se = np.array(stderr, dtype=np.float32) * ~occupancy
+    along = np.sqrt(se[0] ** 2 * s2 + se[1] ** 2 * c2)
+    across = np.sqrt(se[0] ** 2 * c2 + se[1] ** 2 * s2)
+    # back into the world frame so that errors() turns it into (along, across) again
+    se[0] = along * math.sin(to) - across * math.cos(to)
+    se[1] = along * math.cos(to) + across * math.sin(to)
+    return errors(fields + se, fields, occupancy, channels, wind_from_deg)
+
+
 def errors(pred: np.ndarray, target: np.ndarray, occupancy: np.ndarray, channels: list[str],
            wind_from_deg: float) -> dict[str, float]:
     """Normalised L2 over fluid cells, overall (``nl2``) and per channel (``nl2_<c>``, u along and v across the
@@ -119,10 +136,11 @@ def open_terrain(pred: np.ndarray, cfd: np.ndarray, model_scene: Any, wind_from_
     """The open-upstream, periodic-artefact and k-pattern scores (see the module docstring) of world-frame
     ``pred`` and ``cfd`` ``(4, nx, ny, nz)``, computed in the model frame of ``model_scene``."""
     from windplan.cfd.inflow import Inflow
+    from windplan.conventions import cell_centres
     from windplan.geometry.rotation import fields_to_model, model_cells_inside_world
 
     k = min(int(level_m / model_scene.dx), model_scene.shape[2] - 1)
-    z = (k + 0.5) * model_scene.dx
+    z = float(cell_centres(model_scene.shape[2], model_scene.dx)[k])
     u_log = float(Inflow(speed, wind_from_deg, z0=z0, z_ref=z_ref).velocity(np.array([z]))[0])
     free = upstream_open(model_scene.occupancy, round(upstream_m / model_scene.dx))
     inside = model_cells_inside_world(_world_of(model_scene), wind_from_deg)[:, :, k]
@@ -196,8 +214,8 @@ def evaluate(checkpoint: Path, flows: list[Path], z0: float, z_ref: float, infer
                         if cfd_steps > 0 and steps > 0 else {})
                 base_row = inflow_baseline(sample.occupancy, scene.dx, speed, wind_from, z0, z_ref)
                 inflow_row = errors(base_row, sample.fields, sample.occupancy, base.channels, wind_from)
-                floor = (errors(sample.fields + sample.stderr * ~sample.occupancy, sample.fields, sample.occupancy,
-                                base.channels, wind_from) if sample.stderr is not None else None)
+                floor = (noise_floor(sample.fields, sample.stderr, sample.occupancy, base.channels, wind_from)
+                         if sample.stderr is not None else None)
                 for way in inference:
                     surrogate = ways[way]
                     surrogate.predict(scene, speed, wind_from)  # warm-up: oneDNN picks its kernels for this shape

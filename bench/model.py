@@ -139,9 +139,8 @@ def run_city(checkpoint: str, repeats: int, cfd_steps: int, cfd_threads: int, cf
         pred = surrogate.predict(scene, speed, wind_from)
         out["cfd_file"] = str(cfd_file)
         out["errors"] = judge.errors(pred, sample.fields, sample.occupancy, surrogate.channels, wind_from)
-        out["noise_floor"] = (judge.errors(sample.fields + sample.stderr * ~sample.occupancy, sample.fields,
-                                           sample.occupancy, surrogate.channels, wind_from)
-                              if sample.stderr is not None else None)
+        out["noise_floor"] = (judge.noise_floor(sample.fields, sample.stderr, sample.occupancy, surrogate.channels,
+                                                wind_from) if sample.stderr is not None else None)
         out["open"] = judge.open_terrain(pred, sample.fields, to_model_frame(scene, wind_from), wind_from, speed, 0.5,
                                          10.0, 14.0, 100.0, surrogate.net.multiple)
 

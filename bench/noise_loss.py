@@ -28,6 +28,8 @@ import lightning as L
 import numpy as np
 import torch
 
+from windplan.checks import ArgumentParser, argument
+
 LOSSES = {"mse": {}, "mse+mask": {"unconverged_k": "mask"},
           "iv-0.1": {"noise": "inverse_variance", "noise_tau": 0.1},
           "iv-0.3": {"noise": "inverse_variance", "noise_tau": 0.3},
@@ -81,14 +83,14 @@ def train_one(noisy: Path, options: dict[str, Any], steps: int, seed: int, out: 
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--noise", type=float, default=0.3, help="sampling-error level of the targets (default 0.3)")
-    parser.add_argument("--unconverged-every", type=int, default=4, help="every n-th sample 4x noisier (default 4)")
-    parser.add_argument("--steps", type=int, default=300, help="training steps per run (default 300)")
-    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2], help="training seeds (default 0 1 2)")
-    parser.add_argument("--geometries", type=int, default=24, help="synthetic geometries, 2 speeds each (default 24)")
+    parser = ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--noise", type=argument(minimum=0), default=0.3, help="sampling-error level of the targets (default 0.3)")
+    parser.add_argument("--unconverged-every", type=argument(minimum=1, integer=True), default=4, help="every n-th sample 4x noisier (default 4)")
+    parser.add_argument("--steps", type=argument(minimum=1, integer=True), default=300, help="training steps per run (default 300)")
+    parser.add_argument("--seeds", type=argument(minimum=0, integer=True), nargs="+", default=[0, 1, 2], help="training seeds (default 0 1 2)")
+    parser.add_argument("--geometries", type=argument(minimum=1, integer=True), default=24, help="synthetic geometries, 2 speeds each (default 24)")
     parser.add_argument("--losses", nargs="+", default=list(LOSSES), choices=list(LOSSES))
-    parser.add_argument("--threads", type=int, default=1)
+    parser.add_argument("--threads", type=argument(minimum=1, integer=True), default=1)
     args = parser.parse_args()
     from windplan.data.datamodule import ShardDataModule
     from windplan.data.synthetic import write_synthetic_dataset

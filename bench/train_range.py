@@ -27,42 +27,7 @@ from typing import Any
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-CONF = ROOT / "conf"
-
-
-def training_samples(campaign_name: str, experiment: str) -> tuple[list[Any], dict[str, Any], Any]:
-    """The campaign's samples in the experiment's training split, their scene builders, and the train config."""
-    from hydra import compose, initialize_config_dir
-
-    from windplan.cfd.campaign import plan_samples
-    from windplan.data.splits import heldout_geometries, split_by_geometry
-    from windplan.geometry.procedural import family_of
-    from windplan.tasks.simulate import campaign_geometries
-
-    with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
-        sim = compose("simulate", [f"campaign={campaign_name}", "paths.output_dir=unused"])
-        train = compose("train", [f"experiment={experiment}", "paths.output_dir=unused"])
-    from omegaconf import OmegaConf
-
-    campaign = OmegaConf.to_container(sim.campaign, resolve=True)
-    geos = campaign_geometries(campaign)  # type: ignore[arg-type]
-    samples = plan_samples(list(geos.builders), geos.per_geometry, campaign["seed"],  # type: ignore[index]
-                           tuple(campaign["speed_range"]), fixed_direction=geos.fixed)  # type: ignore[index]
-    dx = float(train.data.dx)
-    scenes: dict[str, Any] = {}
-    keep = []
-    for s in samples:  # only the experiment's spacing (a campaign mixes tunnel and city scale)
-        if s.geometry_id not in scenes:
-            scenes[s.geometry_id] = geos.builders[s.geometry_id]()
-        if math.isclose(scenes[s.geometry_id].dx, dx, rel_tol=1e-9):
-            keep.append(s)
-    ids = [s.geometry_id for s in keep]
-    families = [family_of(scenes[g].source) for g in ids]
-    held = heldout_geometries(ids, list(train.data.heldout_families), families_of=families,
-                              patterns=list(train.data.heldout_geometries))
-    split = split_by_geometry(ids, val=train.data.val, test=train.data.test, seed=train.data.seed, heldout=held)
-    return [keep[i] for i in split["train"]], scenes, train
+from windplan.checks import ArgumentParser, argument
 
 
 def sdf_range(samples: list[Any], scenes: dict[str, Any], quantile: float) -> tuple[list[int], list[float], float]:
@@ -82,12 +47,12 @@ def sdf_range(samples: list[Any], scenes: dict[str, Any], quantile: float) -> tu
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--campaign", default="dataset", help="conf/campaign/<name>.yaml (default dataset: dataset-v2)")
     parser.add_argument("--experiment", required=True, help="conf/experiment/<name>.yaml the checkpoint trained with")
     parser.add_argument("--checkpoint", type=Path, required=True)
     parser.add_argument("--write", action="store_true", help="store the range in the checkpoint's statistics")
-    parser.add_argument("--quantile", type=float, default=None,
+    parser.add_argument("--quantile", type=argument(minimum=0, maximum=1, strict=True), default=None,
                         help="quantile per height level (default windplan.data.stats.SDF_QUANTILE, as training uses)")
     args = parser.parse_args()
     from windplan.data.transforms import padded_shape
@@ -96,7 +61,9 @@ def main() -> None:
     if not args.checkpoint.is_file():
         sys.exit(f"error: no checkpoint at {args.checkpoint}")
     surrogate = load_surrogate(args.checkpoint)
-    samples, scenes, train = training_samples(args.campaign, args.experiment)
+    from windplan.tasks.training_split import run as training_split
+
+    samples, scenes, train = training_split(args.campaign, args.experiment)
     if not samples:
         sys.exit(f"error: campaign {args.campaign} has no training samples at {train.data.dx} m for "
                  f"experiment={args.experiment}")

@@ -38,8 +38,8 @@ from typing import Any
 import lightning as L
 import torch
 
-ROOT = Path(__file__).resolve().parents[1]
-CONF = ROOT / "conf"
+from windplan.checks import ArgumentParser, argument
+
 #: Settings of the experiments before this benchmark (streaming gzip reads, torch's threads, contiguous layout).
 OLD = ["data.cache=none", "model.channels_last=false", "threads=null"]
 #: With ``--decompose``, the new settings but torch's threads: what the cache and the layout give alone.
@@ -215,8 +215,7 @@ class EpochClock(L.Callback):
 def bench_epochs(overrides: list[str], data: Path, epochs: int, rounds: int,
                  variants: tuple[str, ...] = VARIANTS) -> list[dict[str, Any]]:
     """Real epochs of ``train.py`` with ``overrides``, the ``variants`` alternated ``rounds`` times."""
-    from hydra import compose, initialize_config_dir
-
+    from windplan.tasks import compose
     from windplan.tasks.train import run
 
     rows = []
@@ -225,11 +224,10 @@ def bench_epochs(overrides: list[str], data: Path, epochs: int, rounds: int,
         for name in variants:
             with tempfile.TemporaryDirectory(prefix="bench-training-") as tmp:
                 extra = {"old": OLD, "new": [], "new, torch's threads": NEW_TORCH_THREADS}[name]
-                with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
-                    cfg = compose("train", [*overrides, f"data.data_dir={data}", f"paths.output_dir={tmp}", "logger=csv",
-                                            "test_after_fit=false", f"trainer.max_epochs={epochs}",
-                                            "trainer.max_time=null", "callbacks.progress_bar.refresh_rate=0",
-                                            "+callbacks.epoch_clock._target_=__main__.EpochClock", *extra])
+                cfg = compose("train", [*overrides, f"data.data_dir={data}", f"paths.output_dir={tmp}", "logger=csv",
+                                        "test_after_fit=false", f"trainer.max_epochs={epochs}",
+                                        "trainer.max_time=null", "callbacks.progress_bar.refresh_rate=0",
+                                        "+callbacks.epoch_clock._target_=__main__.EpochClock", *extra])
                 torch.set_num_threads(default_threads)  # each run sets its own (threads=null leaves this)
                 t0 = time.perf_counter()
                 run(cfg)
@@ -248,27 +246,23 @@ def bench_epochs(overrides: list[str], data: Path, epochs: int, rounds: int,
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--data", type=Path, help="directory of shards for the real epochs (the experiment's dx)")
     parser.add_argument("--experiment", default="tunnel", help="conf/experiment/<name>.yaml (default tunnel)")
-    parser.add_argument("--epochs", type=int, default=2, help="epochs per run (default 2)")
-    parser.add_argument("--rounds", type=int, default=2, help="old/new alternations (default 2)")
-    parser.add_argument("--steps", type=int, default=3, help="network-only steps per timed block (default 3)")
+    parser.add_argument("--epochs", type=argument(minimum=1, integer=True), default=2, help="epochs per run (default 2)")
+    parser.add_argument("--rounds", type=argument(minimum=1, integer=True), default=2, help="old/new alternations (default 2)")
+    parser.add_argument("--steps", type=argument(minimum=1, integer=True), default=3, help="network-only steps per timed block (default 3)")
     parser.add_argument("--network-only", action="store_true", help="skip the real epochs (no data needed)")
-    parser.add_argument("--grid", type=int, nargs=3, help="network-only grid without --data (default the tunnel's)")
+    parser.add_argument("--grid", type=argument(minimum=1, integer=True), nargs=3, help="network-only grid without --data (default the tunnel's)")
     parser.add_argument("--decompose", action="store_true",
                         help="also run the new settings with torch's threads (the cache and layout alone)")
     args = parser.parse_args()
     if not args.network_only and (args.data is None or not args.data.is_dir()):
         sys.exit(f"error: --data {args.data} is not a directory of shards (or pass --network-only)")
-    if min(args.epochs, args.rounds, args.steps) < 1:
-        sys.exit("error: --epochs, --rounds and --steps must be >= 1")
-    from hydra import compose, initialize_config_dir
+    from windplan.tasks import compose
 
     overrides = [f"experiment={args.experiment}"]
-    with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
-        cfg = compose("train", [*overrides, "paths.output_dir=unused",
-                                *([f"data.data_dir={args.data}"] if args.data else [])])
+    cfg = compose("train", [*overrides, "paths.output_dir=unused", *([f"data.data_dir={args.data}"] if args.data else [])])
     if args.network_only or args.data is None:
         cfg.data.grid = list(args.grid or (40, 24, 24))
     threads_new = cfg.get("threads")

@@ -27,6 +27,10 @@ CASES = [
     ("flight_study.py", ["--seed", "-3"], "error: argument --seed: must be >= 0, got -3"),
     ("inflow.py", ["--cap", "abc"], "error: argument --cap: must be a number, got abc"),
     ("convergence.py", ["twice", "--target-u", "0"], "error: argument --target-u: must be > 0, got 0"),
+    ("training.py", ["--network-only", "--rounds", "0"], "error: argument --rounds: must be >= 1, got 0"),
+    ("train_range.py", ["--experiment", "city", "--checkpoint", "x.pt", "--quantile", "1.5"],
+     "error: argument --quantile: must be <= 1, got 1.5"),
+    ("noise_loss.py", ["--seeds", "0", "1.5"], "error: argument --seeds: must be a whole number, got 1.5"),
 ]
 
 

@@ -227,7 +227,7 @@ def test_bad_coefficients_names_and_unknown_vehicle_keys():
         VehicleCoefficients(time_weight_m=0.0)
     with pytest.raises(ValueError, match="wind_change must be >= 0, got -1.0"):
         VehicleCoefficients(wind_change=-1.0)
-    with pytest.raises(ValueError, match=r"unknown challenge 'tke'; choose one of \['paper', 'vehicle'\]"):
+    with pytest.raises(ValueError, match=r"unknown challenge 'tke'; choose one of \['paper', 'vehicle', 'auto'\]"):
         check_challenge_name("tke")
     with pytest.raises(ValueError, match=r"unknown vehicle parameters \['wingspan'\]"):
         VehicleModel.from_dict({"wingspan": 1.0})

@@ -112,7 +112,7 @@ def test_fly_hints_at_the_scenario_config_the_plan_recorded(tmp_path):
     text = _refusal(FlyTaskError, lambda: fly(_compose("fly", [f"plan={tmp_path / 'plan_city.json'}", "backend=none",
                                                               f"paths.data_dir={tmp_path / 'data'}",
                                                               f"paths.output_dir={tmp_path / 'fly'}"])))
-    assert "`python simulate.py scenario=helsinki`" in text and not (tmp_path / "fly").exists()
+    assert "`python simulate.py scenario=helsinki speed=5 wind_from_deg=270`" in text and not (tmp_path / "fly").exists()
     assert text.count("helsinki_centre.h5") == 1, text  # the one place looked at, named once
 
 

@@ -125,6 +125,10 @@ def test_auto_plans_for_the_scenario_s_vehicle_where_it_is_calibrated_at_this_sc
     run(_compose("plan", ["challenge=auto", "scenario.vehicle=crazyflie_2", "source=cfd", *COARSE,
                           f"paths.output_dir={tmp_path / 'd'}", f"cfd_flow={coarse_flow}"]))
     assert load_plan(tmp_path / "d" / "plan_cfd.json").provenance.challenge == "paper"
+    # anything else wrong with the vehicle-aware challenge is an error, not a quiet fall-back to the paper's
+    with pytest.raises(PlanTaskError, match="smoothnes"):
+        run(_compose("plan", ["challenge=auto", "+challenge.coefficients.smoothnes=0.5", "source=cfd", *COARSE,
+                              f"paths.output_dir={tmp_path / 'e'}", f"cfd_flow={coarse_flow}"]))
 
 
 @pytest.mark.parametrize(

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -38,6 +39,25 @@ from windplan.challenge.weights import ChallengeWeights
 #: predicted wind, or the linear loop (the previous method, kept for the measured comparison).
 COMPENSATION_MODELS = ("rollout", "linear")
 from windplan.geometry.scene import Scene
+
+
+def _no_calibration_here(path: str | None, vehicle: Mapping[str, Any] | None, dx: float | None) -> str | None:
+    """Why ``challenge=auto`` plans on the paper's challenge (None: it plans vehicle-aware): the vehicle has no
+    calibration file, or its calibration was fitted at another scale. Every other problem of the file or the
+    vehicle is an error of the vehicle-aware challenge, not a reason to fall back."""
+    if path is None or not Path(path).is_file():
+        return f"no vehicle calibration at {path!r} for vehicle {(vehicle or {}).get('name')!r}"
+    try:
+        calibration = load_calibration(path)
+    except ValueError:
+        return None  # a broken or foreign file: the vehicle-aware challenge refuses it, naming it
+    if dx is None or calibration.holds_at(dx):
+        return None
+    try:
+        calibration.check_scale(dx)
+    except ValueError as exc:  # its one line names the calibrate command
+        return str(exc)
+    return None
 
 
 def paper_field(flow: np.ndarray | None, scene: Scene, weights: ChallengeWeights) -> np.ndarray:
@@ -119,11 +139,10 @@ class ChallengeSpec:
         spec = dict(challenge)
         name = check_challenge_name(spec.get("name", "paper"))
         if name == "auto":
-            try:
+            reason = _no_calibration_here(spec.get("calibration"), vehicle, dx)
+            if reason is None:
                 return cls.from_config(spec | {"name": "vehicle"}, vehicle, dx)
-            except ValueError as exc:
-                paper = spec.get("paper", {})
-                return replace(cls.from_config({"name": "paper", **paper}), note=str(exc))
+            return replace(cls.from_config({"name": "paper", **spec.get("paper", {})}), note=reason)
         spec.pop("name", None)
         spec.pop("no_fly_quantile", None)
         compensate = spec.pop("compensate_wind", False)

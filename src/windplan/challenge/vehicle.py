@@ -487,7 +487,8 @@ def load_calibration(path: str | os.PathLike[str], vehicle: VehicleModel | None 
     name = os.fspath(path)
     data = read_json(name, "vehicle calibration",
                      missing=f"no vehicle calibration at {name!r}; run `python bench/flight_study.py calibrate"
-                             f"{'' if vehicle is None else f' --vehicle {vehicle.name}'}`")
+                             f"{'' if vehicle is None else f' --vehicle {vehicle.name}'} --set <a calibration set at the "
+                             f"scenario's scale, conf/study.yaml>`")
     if not isinstance(data, dict) or data.get("format") != CALIBRATION_FORMAT or data.get("version") != CALIBRATION_VERSION:
         raise ValueError(f"{name!r} is not a {CALIBRATION_FORMAT} version {CALIBRATION_VERSION} file")
     try:
