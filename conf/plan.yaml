@@ -2,13 +2,13 @@
 #   python plan.py                                   # scenario 1: shipped surrogate and the naive baseline
 #   python plan.py source=cfd start=[0.7,2.0,0.8] goal=[3.3,1.0,0.8]
 #   python plan.py compare=true                      # surrogate, CFD and naive, judged on the CFD field
-#   python plan.py scenario=scenario2 challenge.w2=3 # the paper's re-weighting
+#   python plan.py scenario=scenario2 challenge=paper challenge.w2=3   # the paper's Eq. 1, re-weighted
 defaults:
   - _self_
   - paths: default
   - hydra: default
   - scenario: scenario1
-  - challenge: paper
+  - challenge: auto
   - vehicle: crazyflie_brushless
   - planner: default
 
