@@ -47,8 +47,10 @@ def test_shards_to_training_to_plan_to_flight_to_scores(tmp_path):
     assert np.isfinite([metrics["train/loss"], metrics["val/nl2"], metrics["test/nl2"]]).all()
     assert load_surrogate(checkpoint, dx=0.125).net.config["width"] == 4
 
-    rows = plan(_compose("plan", ["source=surrogate", f"checkpoint={checkpoint}", f"cfd_flow={CFD_FLOW}",
-                                  f"paths.output_dir={plan_dir}"]))
+    # the paper's challenge: its plan commands the path itself, so perfect tracking flies it exactly (the default
+    # challenge=auto commands a wind-compensated curve off the path, which only a vehicle in the wind flies onto it)
+    rows = plan(_compose("plan", ["source=surrogate", "challenge=paper", f"checkpoint={checkpoint}",
+                                  f"cfd_flow={CFD_FLOW}", f"paths.output_dir={plan_dir}"]))
     (row,) = rows
     flown = load_plan(plan_dir / "plan_surrogate.json")
     assert flown.provenance.checkpoint == str(checkpoint) and 0 < len(flown.poly4d) <= 31
