@@ -138,16 +138,17 @@ def twice(name: str, cap: float, target_u: float, target_k: float, seed: int) ->
 def main(argv: list[str] | None = None) -> None:
     parser = ArgumentParser(description=__doc__.split("\n\n")[0])
     sub = parser.add_subparsers(dest="mode", required=True)
-    ds = sub.add_parser("dataset", help="distribution of the recorded sampling errors")
+    common = ArgumentParser(add_help=False)
+    common.add_argument("--json", type=Path, default=None, help="also write the result here")
+    ds = sub.add_parser("dataset", help="distribution of the recorded sampling errors", parents=[common])
     ds.add_argument("directory", type=Path)
-    tw = sub.add_parser("twice", help="converged runs against runs twice as long")
+    tw = sub.add_parser("twice", help="converged runs against runs twice as long", parents=[common])
     tw.add_argument("--scales", nargs="+", choices=tuple(SCALES), default=list(SCALES))
     tw.add_argument("--scenes", nargs="+", default=None, help="geometry ids (default: 5 per scale)")
     tw.add_argument("--cap", type=argument(minimum=0, strict=True), default=60.0)
     tw.add_argument("--target-u", type=argument(minimum=0, strict=True), default=0.01)
     tw.add_argument("--target-k", type=argument(minimum=0, strict=True), default=0.1)
     tw.add_argument("--seed", type=argument(minimum=0, integer=True), default=1)
-    parser.add_argument("--json", type=Path, default=None)
     args = parser.parse_args(argv)
     if args.mode == "dataset":
         if not args.directory.is_dir():
