@@ -34,11 +34,11 @@ from windplan.challenge.vehicle import (
     vehicle_challenge,
 )
 from windplan.challenge.weights import ChallengeWeights
+from windplan.geometry.scene import Scene
 
 #: How a vehicle plan's command is made (windplan.planning.compensation): the rollout of the nominal vehicle in the
 #: predicted wind, or the linear loop (the previous method, kept for the measured comparison).
 COMPENSATION_MODELS = ("rollout", "linear")
-from windplan.geometry.scene import Scene
 
 
 def _no_calibration_here(path: str | None, vehicle: Mapping[str, Any] | None, dx: float | None) -> str | None:
@@ -47,12 +47,12 @@ def _no_calibration_here(path: str | None, vehicle: Mapping[str, Any] | None, dx
     vehicle is an error of the vehicle-aware challenge, not a reason to fall back."""
     if path is None or not Path(path).is_file():
         return f"no vehicle calibration at {path!r} for vehicle {(vehicle or {}).get('name')!r}"
+    if dx is None:
+        return None
     try:
         calibration = load_calibration(path)
     except ValueError:
         return None  # a broken or foreign file: the vehicle-aware challenge refuses it, naming it
-    if dx is None or calibration.holds_at(dx):
-        return None
     try:
         calibration.check_scale(dx)
     except ValueError as exc:  # its one line names the calibrate command
